@@ -18,6 +18,7 @@ import signal
 import subprocess
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
 from importlib import metadata
@@ -143,15 +144,15 @@ class _Recording:
     end of the run): in between its outputs do not change, and its inputs are only used at those points.
 
     At ``every = 1`` the algorithm is asked to read every recorded output after each step anyway
-    (``published_outputs``), and the taps point into the algorithm's own output and input arrays: recording
-    costs no FMI call. Signals that no port holds (or every recorded signal when ``every > 1``) are read
+    (``published_outputs``), and the taps point into the algorithm's own output and input arrays: no value is
+    read twice. Signals that no port holds (or every recorded signal when ``every > 1``) are read
     into the recorder's own ports at record steps only.
     """
 
     def __init__(self, recorder: McapRecorder, slaves: dict[str, FmuSlave], scenario: Scenario,
                  links: dict[str, SlaveLinks] | None):
         self.recorder = recorder
-        self.entries: list[list] = []  # [write(t_ns), slave, own ports, step multiple, last recorded t_ns]
+        self.entries: list[tuple[Callable[[int], None], int]] = []  # (write(t_ns), step multiple) per FMU
         for name, variables in recorded_signals(scenario).items():
             if not variables:
                 continue
@@ -169,20 +170,38 @@ class _Recording:
             instance = scenario.fmus[name]
             recorder.add_fmu(name, variables, taps, {"model_name": instance.model.model_name,
                                                       "guid": instance.model.guid})
-            self.entries.append((name, slave, list(own.values()), instance.step_multiple))
+            write = recorder.writer(name)
+            ports = tuple(own.values())
+            if ports:  # signals that no algorithm port holds: read them at record steps only
+                write = _reading_first(slave, ports, write)
+            self.entries.append((write, instance.step_multiple))
+        self.every = scenario.record.every
+        # at every record step: the FMUs stepping at every communication step (no test per FMU and step)
+        self.each_step = tuple(write for write, multiple in self.entries if multiple == 1)
+        self.multi_rate = tuple((write, multiple) for write, multiple in self.entries if multiple > 1)
 
-        self.last_ns = {name: None for name, *_ in self.entries}
+    def record(self, t_ns: int, k: int) -> None:
+        """Record every FMU due at step ``k`` (called when ``k`` is a multiple of ``every``)."""
+        for write in self.each_step:
+            write(t_ns)
+        for write, multiple in self.multi_rate:
+            if not k % multiple:
+                write(t_ns)
 
-    def record(self, t_ns: int, k: int, final: bool = False) -> None:
-        """Record every FMU at a communication point of its own; with ``final``, each FMU not yet recorded
-        at ``t_ns`` (the end of the run is always in the log)."""
-        for name, slave, ports, multiple in self.entries:
-            if (k % multiple and not final) or self.last_ns[name] == t_ns:
-                continue
-            for port in ports:
-                slave.get(port)
-            self.recorder.record(name, t_ns)
-            self.last_ns[name] = t_ns
+    def record_final(self, t_ns: int, k: int) -> None:
+        """At the end of the run (step ``k``), record each FMU that ``record`` did not record at ``t_ns``."""
+        for write, multiple in self.entries:
+            if k % self.every or k % multiple:
+                write(t_ns)
+
+
+def _reading_first(slave: FmuSlave, ports: Sequence[Port], write: Callable[[int], None]) -> Callable[[int], None]:
+    def read_and_write(t_ns: int) -> None:
+        for port in ports:
+            slave.get(port)
+        write(t_ns)
+
+    return read_and_write
 
 
 def published_outputs(scenario: Scenario, recording: bool) -> dict[str, list[str]]:
@@ -320,7 +339,7 @@ def run_scenario(scenario: Scenario, output_dir: Path | None = None, *, log_path
             if stop_requests.requested:
                 raise KeyboardInterrupt
         if recording is not None:
-            recording.record(t_ns, k, final=True)  # the final state is always in the log
+            recording.record_final(t_ns, k)  # the final state is always in the log
         summary.status, summary.message = status, message or f"reached stop time {t_ns / NS_PER_S:.10g} s"
         summary.outputs = _last_outputs(slaves)
         if recorder is not None:

@@ -37,6 +37,8 @@ import struct
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
+from functools import partial
+from operator import call
 from pathlib import Path
 from typing import Any
 
@@ -136,6 +138,7 @@ class Tap:
         return cls(port.kind, names, port.values, [port.names.index(n) for n in names])
 
     def _wire_function(self) -> Callable[[], bytes]:
+        """``() -> bytes`` of the tap's current values; for a whole array a C-level callable (no Python frame)."""
         array, indices = self.values, self.indices
         if self.kind == "String":
             def strings() -> bytes:
@@ -146,9 +149,9 @@ class Tap:
                 return b"".join(parts)
             return strings
         if _RAW and self.whole:
-            if self.kind == "Boolean":
-                return lambda: bytes(array)[::4]
-            return lambda: bytes(array)
+            if self.kind == "Boolean":  # the low byte of each int32, through a live strided view of the array
+                return partial(bytes, memoryview(array).cast("B")[::4])
+            return partial(bytes, array)
         pack = struct.Struct("<" + ROS1_TYPE[self.kind][1] * len(indices)).pack
         return lambda: pack(*[array[i] for i in indices])
 
@@ -161,10 +164,10 @@ class _Channel:
     def __init__(self, log, taps: Sequence[Tap]):
         self.log = log  # foxglove BaseChannel.log(bytes, log_time)
         order = {kind: i for i, kind in enumerate(FIELD_ORDER)}
-        self.parts = [tap.wire for tap in sorted(taps, key=lambda t: order[t.kind])]  # stable: the schema's order
+        self.parts = tuple(tap.wire for tap in sorted(taps, key=lambda t: order[t.kind]))  # stable: schema order
 
     def encode(self, sim_time_s: float) -> bytes:
-        return b"".join([_TIME(sim_time_s), *[part() for part in self.parts]])
+        return b"".join((_TIME(sim_time_s), *map(call, self.parts)))
 
 
 _TIME = struct.Struct("<d").pack
@@ -225,13 +228,13 @@ class McapRecorder:
         self.writer(fmu)(sim_time_ns)
 
     def writer(self, fmu: str) -> Callable[[int], None]:
-        """A function ``sim_time_ns -> None`` that writes one message of ``fmu``'s channel (for the stepping
-        loop: resolved once, no lookup by name per message)."""
+        """A function ``sim_time_ns -> None`` that writes one message of ``fmu``'s channel, for the stepping
+        loop: resolved once, one Python frame a message (the parts are C-level callables where they can be)."""
         channel = self._channels[fmu]
-        log, encode, epoch_ns = channel.log, channel.encode, self.epoch_ns
+        log, parts, epoch_ns, join, pack_time = channel.log, channel.parts, self.epoch_ns, b"".join, _TIME
 
         def write(sim_time_ns: int) -> None:
-            log(encode(sim_time_ns / 1e9), epoch_ns + sim_time_ns)
+            log(join((pack_time(sim_time_ns / 1e9), *map(call, parts))), epoch_ns + sim_time_ns)
             self.messages += 1
 
         return write

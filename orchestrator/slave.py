@@ -17,6 +17,7 @@ import ctypes
 import shutil
 from collections import deque
 from collections.abc import Mapping, Sequence
+from functools import partial
 from pathlib import Path
 from typing import Protocol
 
@@ -41,15 +42,28 @@ LOG_TAIL_LINES = 20
 C_TYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctypes.c_int,
            "Boolean": ctypes.c_int, "String": ctypes.c_char_p}
 KINDS = ("Real", "Integer", "Boolean", "String")
+# The calls of the stepping loop go to the FMU's C functions through prototypes taking plain addresses, with the
+# instance and a port's arrays bound once (``functools.partial``): 0.35–0.45 µs a call less than fmpy's ctypes
+# functions, whose argument types convert and check every argument on every call (docs/benchmarks.md).
+# fmi2Status fmi2Get<T>/fmi2Set<T>(fmi2Component, const fmi2ValueReference[], size_t, <T>[])
+_VALUES_CALL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p)
+# fmi2Status fmi2DoStep(fmi2Component, fmi2Real currentCommunicationPoint, fmi2Real stepSize, fmi2Boolean)
+_DO_STEP_CALL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+
+
+def _address_call(function, prototype):
+    """The C function behind one of fmpy's ctypes functions, called through ``prototype``."""
+    return prototype(ctypes.cast(function, ctypes.c_void_p).value)
 
 
 class Port:
     """Preallocated value references and values for a fixed list of variables of one FMI type.
 
-    ``values`` is a ctypes array read and written in place by the algorithms and observers.
+    ``values`` is a ctypes array read and written in place by the algorithms and observers. A slave binds
+    ``read``/``write``: its fmi2Get<kind>/fmi2Set<kind> on these arrays, returning the FMI status.
     """
 
-    __slots__ = ("kind", "names", "count", "refs", "values", "getter", "setter")
+    __slots__ = ("kind", "names", "count", "refs", "values", "read", "write")
 
     def __init__(self, kind: str, variables: Sequence[Variable]):
         self.kind = "Integer" if kind == "Enumeration" else kind
@@ -57,7 +71,12 @@ class Port:
         self.count = len(variables)
         self.refs = (ctypes.c_uint * self.count)(*(v.value_reference for v in variables))
         self.values = (C_TYPES[self.kind] * self.count)()
-        self.getter = self.setter = None  # the FMU's fmi2Get<kind>/fmi2Set<kind>, bound by the slave
+        self.read = self.write = None  # () -> fmi2Status, bound by the slave
+
+    def bind(self, component: int, getter, setter) -> None:
+        """Bind ``read``/``write`` to an instance's raw fmi2Get<kind>/fmi2Set<kind> on this port's arrays."""
+        arrays = (component, ctypes.addressof(self.refs), self.count, ctypes.addressof(self.values))
+        self.read, self.write = partial(getter, *arrays), partial(setter, *arrays)
 
 
 class Slave(Protocol):
@@ -149,9 +168,9 @@ class FmuSlave:
         self._guarded("fmi2Instantiate", lambda: self._fmu.instantiate(callbacks=self._callbacks, loggingOn=True))
         functions = self._fmu._functions  # the ctypes functions fmpy loaded, called directly in the loop
         self._component = self._fmu.component
-        self._do_step = functions["fmi2DoStep"]
-        self._getters = {kind: functions[f"fmi2Get{kind}"] for kind in KINDS}
-        self._setters = {kind: functions[f"fmi2Set{kind}"] for kind in KINDS}
+        self._do_step = partial(_address_call(functions["fmi2DoStep"], _DO_STEP_CALL), self._component)
+        self._getters = {kind: _address_call(functions[f"fmi2Get{kind}"], _VALUES_CALL) for kind in KINDS}
+        self._setters = {kind: _address_call(functions[f"fmi2Set{kind}"], _VALUES_CALL) for kind in KINDS}
         self._get_boolean_status = functions["fmi2GetBooleanStatus"]
         self._state = "instantiated"
 
@@ -173,7 +192,7 @@ class FmuSlave:
             by_kind.setdefault(kind, []).append(variable)
         ports = {kind: Port(kind, variables) for kind, variables in by_kind.items()}
         for kind, port in ports.items():
-            port.getter, port.setter = self._getters[kind], self._setters[kind]
+            port.bind(self._component, self._getters[kind], self._setters[kind])
         return ports
 
     def set_values(self, values: Mapping[str, Value], call: str = "fmi2Set*") -> None:
@@ -182,8 +201,7 @@ class FmuSlave:
             for i, name in enumerate(port.names):
                 value = values[name]
                 port.values[i] = value.encode("utf-8") if kind == "String" else value
-            self._check(self._setters[kind](self._component, port.refs, port.count, port.values),
-                        f"fmi2Set{kind} ({', '.join(port.names)})")
+            self._check(port.write(), f"fmi2Set{kind} ({', '.join(port.names)})")
 
     def get_values(self, names: Sequence[str]) -> dict[str, Value]:
         """Read variables by name (outside the stepping loop)."""
@@ -228,7 +246,7 @@ class FmuSlave:
 
     # ---------------------------------------------------------------- the stepping loop
     def do_step(self, time_s: float, step_s: float) -> bool:
-        status = self._do_step(self._component, time_s, step_s, fmi2True)
+        status = self._do_step(time_s, step_s, fmi2True)
         if status > 1:
             if status == 2 and self._terminated():
                 self._state = "ended"
@@ -238,7 +256,7 @@ class FmuSlave:
         return True
 
     def get(self, port: Port) -> None:
-        status = port.getter(self._component, port.refs, port.count, port.values)
+        status = port.read()
         if status > 1:
             self._fail(f"fmi2Get{port.kind}", status, self.time_s)
         if port.kind == "String":  # the FMU's buffers live only until its next call: keep our own copies
@@ -247,7 +265,7 @@ class FmuSlave:
                 values[i] = values[i]
 
     def set(self, port: Port) -> None:
-        status = port.setter(self._component, port.refs, port.count, port.values)
+        status = port.write()
         if status > 1:
             self._fail(f"fmi2Set{port.kind}", status, self.time_s)
 
