@@ -65,7 +65,9 @@ def link_slaves(slaves: Mapping[str, object], connections: Sequence[Connection],
             published[c.source.fmu].append(c.source.variable)
         received[c.target.fmu].append(c.target.variable)
     for name, outputs in (extra_outputs or {}).items():
-        published[name] += [o for o in outputs if o not in published[name]]
+        for output in outputs:  # each output once, whichever lists name it (stop_when may also be recorded)
+            if output not in published[name]:
+                published[name].append(output)
     out_ports = {name: port_of(slaves[name], published[name]) for name in slaves}
     in_ports = {name: port_of(slaves[name], received[name]) for name in slaves}
 

@@ -140,13 +140,13 @@ class Tap:
     def _wire_function(self) -> Callable[[], bytes]:
         """``() -> bytes`` of the tap's current values; for a whole array a C-level callable (no Python frame)."""
         array, indices = self.values, self.indices
-        if self.kind == "String":
+        if self.kind == "String":  # uint32 length, then the UTF-8 bytes
+            length, whole = struct.Struct("<I").pack, self.whole
+            empty = length(0)  # a NULL string is written as ""
+
             def strings() -> bytes:
-                parts = []
-                for i in indices:
-                    text = array[i] or b""
-                    parts += (struct.pack("<I", len(text)), text)
-                return b"".join(parts)
+                texts = array[:] if whole else [array[i] for i in indices]
+                return b"".join([length(len(text)) + text if text else empty for text in texts])
             return strings
         if _RAW and self.whole:
             if self.kind == "Boolean":  # the low byte of each int32, through a live strided view of the array

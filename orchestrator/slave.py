@@ -260,9 +260,7 @@ class FmuSlave:
         if status > 1:
             self._fail(f"fmi2Get{port.kind}", status, self.time_s)
         if port.kind == "String":  # the FMU's buffers live only until its next call: keep our own copies
-            values = port.values
-            for i in range(port.count):
-                values[i] = values[i]
+            port.values[:] = port.values[:]
 
     def set(self, port: Port) -> None:
         status = port.write()

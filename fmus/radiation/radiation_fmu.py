@@ -95,6 +95,7 @@ class SpacecosimRadiation(Fmi2Slave):
     get_real = spacecosim_fmukit.get_real
     get_integer = spacecosim_fmukit.get_integer
     get_boolean = spacecosim_fmukit.get_boolean
+    get_string = spacecosim_fmukit.get_string
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

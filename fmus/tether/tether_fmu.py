@@ -86,6 +86,7 @@ class SpacecosimTether(Fmi2Slave):
     get_real = spacecosim_fmukit.get_real
     get_integer = spacecosim_fmukit.get_integer
     get_boolean = spacecosim_fmukit.get_boolean
+    get_string = spacecosim_fmukit.get_string
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

@@ -4,17 +4,19 @@ from __future__ import annotations
 
 import pytest
 import spacecosim_fmukit
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Integer, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Integer, Real, String
 
 
 class _Plain(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.a, self.b, self.n, self.flag = 1.5, -2.25, 7, True
+        self.a, self.b, self.n, self.flag, self.label, self.other = 1.5, -2.25, 7, True, 'LI-900', 'ünï'
         for name in ("a", "b"):
             self.register_variable(Real(name, causality=Fmi2Causality.output, initial=Fmi2Initial.exact))
         self.register_variable(Integer("n", causality=Fmi2Causality.output, initial=Fmi2Initial.exact))
         self.register_variable(Boolean("flag", causality=Fmi2Causality.output, initial=Fmi2Initial.exact))
+        for name in ("label", "other"):
+            self.register_variable(String(name, causality=Fmi2Causality.output, initial=Fmi2Initial.exact))
 
     def do_step(self, current_time, step_size):
         return True
@@ -24,6 +26,7 @@ class _Fast(_Plain):
     get_real = spacecosim_fmukit.get_real
     get_integer = spacecosim_fmukit.get_integer
     get_boolean = spacecosim_fmukit.get_boolean
+    get_string = spacecosim_fmukit.get_string
 
 
 @pytest.mark.parametrize("vrs", [[0], [1, 0], [0, 1, 0]])
@@ -53,3 +56,12 @@ def test_the_cache_keeps_the_types_apart():
     assert fast.get_integer([2]) == [7]
     with pytest.raises(TypeError, match="valueReference=2 is not of type Real"):
         fast.get_real([2])  # a cached integer read must not answer for a real one
+
+
+def test_string_getter_matches_pythonfmu_and_follows_changes():
+    plain, fast = _Plain(instance_name="p"), _Fast(instance_name="f")
+    assert fast.get_string([4, 5, 4]) == plain.get_string([4, 5, 4]) == ["LI-900", "ünï", "LI-900"]
+    fast.label = "RCC"
+    assert fast.get_string([4]) == ["RCC"]
+    with pytest.raises(TypeError, match="valueReference=0 is not of type String"):
+        fast.get_string([0])

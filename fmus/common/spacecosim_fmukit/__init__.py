@@ -4,7 +4,8 @@
 calling getattr for every value, about 0.4 µs each) by one ``operator.attrgetter`` per distinct list of value
 references, built on first use: reading the 40 outputs of the tether FMU each step costs a tenth as much. It
 assumes what every façade here does: each variable is a plain attribute of the slave named like the variable.
-Strings keep pythonfmu's own path. Bundled into every FMU from this one source (fmus/fmus.toml), so the copy
+Values are converted as pythonfmu converts them (``float``, ``int``, ``bool``, ``str``), so that its C++ wrapper
+always receives the type it expects. Bundled into every FMU from this one source (fmus/fmus.toml), so the copy
 that a process imports first is the same code.
 """
 
@@ -14,7 +15,7 @@ from collections.abc import Callable, Sequence
 from operator import attrgetter
 from typing import Any
 
-from pythonfmu.variables import Boolean, Integer, Real
+from pythonfmu.variables import Boolean, Integer, Real, String
 
 _CACHE = "_spacecosim_getters"
 
@@ -35,7 +36,7 @@ def _getter(kind: type, convert: Callable[[Any], Any]) -> Callable[[Any, Sequenc
                 names.append(variable.local_name)
             many = attrgetter(*names)
             read = (lambda obj: [convert(many(obj))]) if len(names) == 1 else (
-                lambda obj: [convert(v) for v in many(obj)])
+                lambda obj: list(map(convert, many(obj))))
             cache[key] = read
         return read(self)
 
@@ -46,3 +47,4 @@ def _getter(kind: type, convert: Callable[[Any], Any]) -> Callable[[Any, Sequenc
 get_real = _getter(Real, float)
 get_integer = _getter(Integer, int)
 get_boolean = _getter(Boolean, bool)
+get_string = _getter(String, str)
