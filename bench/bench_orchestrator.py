@@ -7,7 +7,8 @@ Three instances of the trivial linear test FMU (tests/fixtures/fmus/sc_test_line
 (a→b→c→a): the models cost almost nothing, so what is measured is the co-simulation layer itself.
 
 - *bare FMI*: the same FMI calls the master makes per step (set input, fmi2DoStep, get output, for each FMU),
-  issued from a minimal hand-written loop on fmpy's loaded ctypes functions with preallocated arrays;
+  issued from a minimal hand-written loop with preallocated arrays, through the fastest ctypes path: the
+  FMU's C functions called through prototypes taking plain addresses (as the master calls them);
 - *master*: ``run_scenario`` with recording off (Jacobi and Gauss–Seidel);
 - *master + MCAP*: ``run_scenario`` recording every signal at every step (``every = 1``).
 """
@@ -74,22 +75,30 @@ def bare_fmi(fmu: Path, steps: int) -> float:
         slave.exitInitializationMode()
         instances.append(slave)
     comps = [s.component for s in instances]
-    do_step = [s._functions["fmi2DoStep"] for s in instances]
-    get = [s._functions["fmi2GetReal"] for s in instances]
-    put = [s._functions["fmi2SetReal"] for s in instances]
+
+    def address(function, *argtypes):
+        return ctypes.CFUNCTYPE(ctypes.c_int, *argtypes)(ctypes.cast(function, ctypes.c_void_p).value)
+
+    values_call = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p)
+    do_step = [address(s._functions["fmi2DoStep"], ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+               for s in instances]
+    get = [address(s._functions["fmi2GetReal"], *values_call) for s in instances]
+    put = [address(s._functions["fmi2SetReal"], *values_call) for s in instances]
     u_ref, y_ref = (ctypes.c_uint * 1)(vr["u"]), (ctypes.c_uint * 1)(vr["y"])
     ys = [(ctypes.c_double * 1)() for _ in instances]
     us = [(ctypes.c_double * 1)() for _ in instances]
+    u_ref_at, y_ref_at = ctypes.addressof(u_ref), ctypes.addressof(y_ref)
+    us_at, ys_at = [ctypes.addressof(u) for u in us], [ctypes.addressof(y) for y in ys]
     start = time.perf_counter()
     for k in range(steps):
         t = k * 1_000_000 / 1e9
         for i in range(3):
             us[i][0] = ys[i - 1][0]
-            put[i](comps[i], u_ref, 1, us[i])
+            put[i](comps[i], u_ref_at, 1, us_at[i])
         for i in range(3):
             do_step[i](comps[i], t, 0.001, fmi2True)
         for i in range(3):
-            get[i](comps[i], y_ref, 1, ys[i])
+            get[i](comps[i], y_ref_at, 1, ys_at[i])
     elapsed = time.perf_counter() - start
     for s in instances:
         s.fmi2FreeInstance(s.component)

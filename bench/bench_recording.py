@@ -1,8 +1,11 @@
-"""Benchmark: the share of a real run spent recording, at ``[record] every = 1`` and decimated.
+"""Benchmark: the share of real runs spent recording, at ``[record] every = 1`` and decimated.
 
-Run by hand: ``.venv/bin/python bench/bench_recording.py [--repeats N]``. The three-FMU demo scenario
-(scenarios/rlv_release_entry.toml: tether → TPS, tether → radiation; 50 865 steps of 2 s) runs in fresh
-processes, interleaved: without a log, recording every step, and recording every 10th step. The share is
+Run by hand: ``.venv/bin/python bench/bench_recording.py [--repeats N]``. Every shipped scenario runs in fresh
+processes, the variants interleaved so that load on the machine hits them alike: without a log, recording
+every signal at every step, and (for the demo, the cheapest steps) recording every 10th step and a *reads
+only* variant: the algorithm reads every recorded output after each step as it does for a log, but no message
+is written (``_Recording.record`` replaced by a no-op after the first record), which splits the cost of a log
+into reading the values out of the FMUs through FMI and writing them. The share is
 (time with a log − time without) / time with a log, on the stepping time (FMU set-up excluded).
 """
 
@@ -15,46 +18,58 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-SCENARIO = REPO / "scenarios" / "rlv_release_entry.toml"
+DEMO = "rlv_release_entry.toml"
+SCENARIOS = (DEMO, "table1_case.toml", "eve2010.toml", "eme2006.toml")
 
 RUN = """
-import json, sys, tempfile
-from orchestrator.execution import run_scenario
+import dataclasses, json, os, sys, tempfile
+from orchestrator import execution
 from orchestrator.scenario import load_scenario
-mode = sys.argv[1]
-overrides = {} if mode != "every10" else {}
-scenario = load_scenario(sys.argv[2])
+mode, path = sys.argv[1], sys.argv[2]
+scenario = load_scenario(path)
 if mode == "every10":
-    import dataclasses
     scenario = dataclasses.replace(scenario, record=dataclasses.replace(scenario.record, every=10))
+if mode == "reads":
+    first = execution._Recording.record
+    execution._Recording.record = lambda self, t_ns, k: first(self, t_ns, k) if k == 0 else None
 with tempfile.TemporaryDirectory() as tmp:
-    summary = run_scenario(scenario, tmp, record=mode != "none")
+    summary = execution.run_scenario(scenario, tmp, record=mode != "none")
     print(json.dumps({"stepping_s": summary.wall_time_s - summary.setup_time_s, "steps": summary.steps,
                       "messages": summary.messages_recorded}))
+sys.stdout.flush()
+os._exit(0)
 """
+VARIANTS = {"none": "no log", "every1": "MCAP, every step", "every10": "MCAP, every 10th step",
+            "reads": "reads only, no messages"}
+
+
+def run(mode: str, scenario: str) -> dict:
+    done = subprocess.run([sys.executable, "-c", RUN, mode, str(REPO / "scenarios" / scenario)],
+                          capture_output=True, text=True, cwd=REPO, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    rows: dict[str, list[float]] = {"no log": [], "MCAP, every step": [], "MCAP, every 10th step": []}
-    messages = {}
+    plan = [(scenario, mode) for scenario in SCENARIOS
+            for mode in (("none", "every1", "every10", "reads") if scenario == DEMO else ("none", "every1"))]
+    times: dict[tuple[str, str], list[float]] = {key: [] for key in plan}
+    results: dict[tuple[str, str], dict] = {}
     for _ in range(args.repeats):
-        for name, mode in (("no log", "none"), ("MCAP, every step", "every1"), ("MCAP, every 10th step", "every10")):
-            done = subprocess.run([sys.executable, "-c", RUN, mode, str(SCENARIO)], capture_output=True, text=True,
-                                  cwd=REPO, check=True)
-            result = json.loads(done.stdout.strip().splitlines()[-1])
-            rows[name].append(result["stepping_s"])
-            messages[name] = result["messages"]
-            steps = result["steps"]
-    base = min(rows["no log"])
-    print(f"{SCENARIO.name}: {steps} steps of 2 s, 3 FMUs, best of {args.repeats}")
-    print(f"{'variant':24s} {'stepping s':>10s} {'µs/step':>8s} {'messages':>9s} {'recording share':>16s}")
-    for name, times in rows.items():
-        best = min(times)
-        share = (best - base) / best if name != "no log" else 0.0
-        print(f"{name:24s} {best:10.2f} {best / steps * 1e6:8.1f} {messages[name]:9d} {share:16.1%}")
+        for scenario, mode in plan:
+            results[scenario, mode] = run(mode, scenario)
+            times[scenario, mode].append(results[scenario, mode]["stepping_s"])
+    print(f"best of {args.repeats}; share = (with log - no log) / with log")
+    print(f"{'scenario':24s} {'variant':24s} {'steps':>6s} {'stepping s':>10s} {'µs/step':>8s} {'messages':>9s} "
+          f"{'share':>6s}")
+    for scenario, mode in plan:
+        best, base = min(times[scenario, mode]), min(times[scenario, "none"])
+        steps = results[scenario, mode]["steps"]
+        share = f"{(best - base) / best:6.1%}" if mode != "none" else "     -"
+        print(f"{scenario:24s} {VARIANTS[mode]:24s} {steps:6d} {best:10.3f} {best / steps * 1e6:8.1f} "
+              f"{results[scenario, mode]['messages']:9d} {share}")
 
 
 if __name__ == "__main__":

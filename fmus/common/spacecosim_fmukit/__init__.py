@@ -26,19 +26,17 @@ def _getter(kind: type, convert: Callable[[Any], Any]) -> Callable[[Any, Sequenc
         cache = self.__dict__.get(_CACHE)
         if cache is None:
             cache = self.__dict__[_CACHE] = {}
-        read = cache.get(key)
-        if read is None:
+        entry = cache.get(key)
+        if entry is None:
             names = []
             for vr in key[1:]:
                 variable = self.vars[vr]
                 if not isinstance(variable, kind):
                     raise TypeError(f"Variable with valueReference={vr} is not of type {kind.__name__}!")
                 names.append(variable.local_name)
-            many = attrgetter(*names)
-            read = (lambda obj: [convert(many(obj))]) if len(names) == 1 else (
-                lambda obj: list(map(convert, many(obj))))
-            cache[key] = read
-        return read(self)
+            entry = cache[key] = (attrgetter(*names), len(names) == 1)  # one name: attrgetter gives the value
+        read, single = entry
+        return [convert(read(self))] if single else list(map(convert, read(self)))
 
     get.__doc__ = f"pythonfmu's get_{kind.__name__.lower()}, with one attrgetter per list of value references."
     return get
