@@ -157,7 +157,8 @@ class Tap:
 
 
 class _Channel:
-    """One FMU's channel: its taps in the schema's order (Reals, Integers, Booleans, Strings) and the message."""
+    """One FMU's channel: its log function and its taps' wire parts in the schema's order (Reals, Integers,
+    Booleans, Strings); a message is ``sim_time_s`` followed by the parts (``McapRecorder.writer``)."""
 
     __slots__ = ("log", "parts")
 
@@ -165,9 +166,6 @@ class _Channel:
         self.log = log  # foxglove BaseChannel.log(bytes, log_time)
         order = {kind: i for i, kind in enumerate(FIELD_ORDER)}
         self.parts = tuple(tap.wire for tap in sorted(taps, key=lambda t: order[t.kind]))  # stable: schema order
-
-    def encode(self, sim_time_s: float) -> bytes:
-        return b"".join((_TIME(sim_time_s), *map(call, self.parts)))
 
 
 _TIME = struct.Struct("<d").pack
