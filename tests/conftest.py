@@ -6,6 +6,9 @@ tests may load it in the pytest process; tests of the built-in physics FMUs run 
 
 from __future__ import annotations
 
+import shutil
+import subprocess
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -49,6 +52,32 @@ def linear_fmu(tmp_path_factory) -> Path:
     """The linear test FMU x' = a·x + b·u (tests/fixtures/fmus/sc_test_linear.py), built once per session."""
     target = tmp_path_factory.mktemp("fmus") / "lin.fmu"
     return build_fmu(FmuSource("lin", FIXTURES / "fmus" / "sc_test_linear.py", ()), target=target).path
+
+
+NATIVE = FIXTURES / "native_linear"
+
+
+@pytest.fixture(scope="session")
+def native_fmu(tmp_path_factory) -> Path:
+    """A native (C) FMI 2.0 CS FMU, the linear test model without Python (tests/fixtures/native_linear),
+    compiled with gcc against fmpy's FMI 2.0 headers and zipped once per session."""
+    import fmpy
+
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is not installed: cannot compile the native test FMU")
+    work = tmp_path_factory.mktemp("native")
+    library = work / "sc_native_linear.so"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    done = subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{headers}",
+                           "-o", str(library), str(NATIVE / "sc_native_linear.c"), "-lm"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    fmu = work / "sc_native_linear.fmu"
+    with zipfile.ZipFile(fmu, "w") as archive:
+        archive.write(NATIVE / "modelDescription.xml", "modelDescription.xml")
+        archive.write(library, "binaries/linux64/sc_native_linear.so")
+        archive.write(NATIVE / "sc_native_linear.c", "sources/sc_native_linear.c")
+    return fmu
 
 
 OSCILLATOR = """
