@@ -89,7 +89,7 @@ step = {step}
 algorithm = "{algorithm}"
 
 [fmus.a]
-fmu = "{fmu}"
+fmu = "{fmu_a}"
 step_multiple = {multiple_a}
 [fmus.a.parameters]
 b_per_s = 1.0
@@ -119,15 +119,16 @@ every = {every}
 def oscillator(tmp_path, linear_fmu):
     """Write the coupled-oscillator scenario (x1' = x2, x2' = −x1 split over two FMUs); returns its path.
 
-    With x1(0) = 1, x2(0) = 0 the exact answer is x1 = cos t, x2 = −sin t.
+    With x1(0) = 1, x2(0) = 0 the exact answer is x1 = cos t, x2 = −sin t. ``fmu_a`` puts another FMU of the
+    same model in a's place (the native one); ``extra_a`` adds lines to a's parameters.
     """
 
     def write(stop=1.0, step=0.01, algorithm="jacobi", multiple_a=1, multiple_b=1, every=1, extra_a="",
-              name="oscillator.toml") -> Path:
+              name="oscillator.toml", fmu_a: Path | None = None) -> Path:
         path = tmp_path / name
         path.write_text(OSCILLATOR.format(stop=stop, step=step, algorithm=algorithm, fmu=linear_fmu,
-                                          multiple_a=multiple_a, multiple_b=multiple_b, every=every,
-                                          extra_a=extra_a))
+                                          fmu_a=fmu_a or linear_fmu, multiple_a=multiple_a, multiple_b=multiple_b,
+                                          every=every, extra_a=extra_a))
         return path
 
     return write

@@ -16,43 +16,14 @@ from orchestrator.errors import FmuError
 from orchestrator.execution import run_scenario
 from orchestrator.scenario import load_scenario
 
-SCENARIO = """
-[simulation]
-name = "native"
-epoch = "2010-03-01T00:00:00Z"
-stop = {stop}
-step = {step}
-algorithm = "jacobi"
-
-[fmus.a]
-fmu = "{native}"
-[fmus.a.parameters]
-b_per_s = 1.0
-x0 = 1.0
-prefix = "tick"
-fail_error_at_s = {fail}
-
-[fmus.b]
-fmu = "{python}"
-[fmus.b.parameters]
-b_per_s = -1.0
-
-[[connections]]
-from = "b.y"
-to = "a.u"
-
-[[connections]]
-from = "a.y"
-to = "b.u"
-"""
-
 
 @pytest.fixture
-def scenario(tmp_path, native_fmu, linear_fmu):
+def scenario(oscillator, native_fmu):
+    """The oscillator of tests/conftest.py with the native FMU as x1."""
+
     def write(stop=1.0, step=0.05, fail=-1.0):
-        path = tmp_path / "native.toml"
-        path.write_text(SCENARIO.format(stop=stop, step=step, fail=fail, native=native_fmu, python=linear_fmu))
-        return load_scenario(path)
+        return load_scenario(oscillator(stop=stop, step=step, fmu_a=native_fmu,
+                                        extra_a=f'prefix = "tick"\nfail_error_at_s = {fail}'))
 
     return write
 
