@@ -52,14 +52,9 @@ _REAL_OUTPUTS = (
 _PHASE_NAMES = {p.value: p.name.lower() for p in Phase}
 
 
+@spacecosim_fmukit.fast_getters  # one attrgetter per request, not ~0.4 µs a value
 class SpacecosimHelio(Fmi2Slave):
     description = "Heliocentric ballistic Earth-planet-Earth flyby trajectory (patched conics, Lambert arcs)"
-
-    # pythonfmu's per-variable getters cost ~0.4 µs a value: one attrgetter per request (fmukit)
-    get_real = spacecosim_fmukit.get_real
-    get_integer = spacecosim_fmukit.get_integer
-    get_boolean = spacecosim_fmukit.get_boolean
-    get_string = spacecosim_fmukit.get_string
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -87,15 +87,10 @@ _BOOLEAN_OUTPUTS = (
 )
 
 
+@spacecosim_fmukit.fast_getters  # one attrgetter per request, not ~0.4 µs a value
 class SpacecosimRadiation(Fmi2Slave):
     author = "spacecosim"
     description = "Crew BFO dose from GCR and an August-1972-size SPE behind a water shield (spacecosim)"
-
-    # pythonfmu's per-variable getters cost ~0.4 µs a value: one attrgetter per request (fmukit)
-    get_real = spacecosim_fmukit.get_real
-    get_integer = spacecosim_fmukit.get_integer
-    get_boolean = spacecosim_fmukit.get_boolean
-    get_string = spacecosim_fmukit.get_string
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

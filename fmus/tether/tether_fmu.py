@@ -75,18 +75,13 @@ _REAL_OUTPUTS = (
 )
 
 
+@spacecosim_fmukit.fast_getters  # one attrgetter per request, not ~0.4 µs a value
 class SpacecosimTether(Fmi2Slave):
     """Tethered payload deployment from an RLV (Eq. 1 of the tether note), FMI 2.0 co-simulation."""
 
     author = "spacecosim"
     description = ("Payload deployment by an RLV using an elastic tether: Eq. (1), EA/EAED reel-out, release at "
                    "the forward-swing zero crossing, post-release flight of both bodies")
-
-    # pythonfmu's per-variable getters cost ~0.4 µs a value: one attrgetter per request (fmukit)
-    get_real = spacecosim_fmukit.get_real
-    get_integer = spacecosim_fmukit.get_integer
-    get_boolean = spacecosim_fmukit.get_boolean
-    get_string = spacecosim_fmukit.get_string
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

@@ -40,15 +40,10 @@ _OUTPUTS = (
 )
 
 
+@spacecosim_fmukit.fast_getters  # one attrgetter per request, not ~0.4 µs a value
 class SpacecosimTps(Fmi2Slave):
     author = "spacecosim"
     description = "TPS heating (Sutton-Graves, radiative equilibrium) and life-cycle cost of 13 materials"
-
-    # pythonfmu's per-variable getters cost ~0.4 µs a value: one attrgetter per request (fmukit)
-    get_real = spacecosim_fmukit.get_real
-    get_integer = spacecosim_fmukit.get_integer
-    get_boolean = spacecosim_fmukit.get_boolean
-    get_string = spacecosim_fmukit.get_string
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

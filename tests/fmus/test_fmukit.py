@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import importlib.util
+import re
+
 import pytest
 import spacecosim_fmukit
+from helpers import REPO_ROOT
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Integer, Real, String
 
 
@@ -22,11 +26,9 @@ class _Plain(Fmi2Slave):
         return True
 
 
+@spacecosim_fmukit.fast_getters
 class _Fast(_Plain):
-    get_real = spacecosim_fmukit.get_real
-    get_integer = spacecosim_fmukit.get_integer
-    get_boolean = spacecosim_fmukit.get_boolean
-    get_string = spacecosim_fmukit.get_string
+    pass
 
 
 @pytest.mark.parametrize("vrs", [[0], [1, 0], [0, 1, 0]])
@@ -65,3 +67,20 @@ def test_string_getter_matches_pythonfmu_and_follows_changes():
     assert fast.get_string([4]) == ["RCC"]
     with pytest.raises(TypeError, match="valueReference=0 is not of type String"):
         fast.get_string([0])
+
+
+FACADES = sorted((REPO_ROOT / "fmus").glob("*/*_fmu.py"))
+
+
+@pytest.mark.parametrize("script", FACADES, ids=lambda path: path.stem)
+def test_every_facade_has_the_fast_getters_and_pythonfmu_still_finds_its_class(script):
+    """The decorator must not hide the class from pythonfmu's C++ side, which looks for this very line."""
+    found = re.findall(r"^class (\w+)\(\s*Fmi2Slave\s*\)\s*:", script.read_text(), flags=re.M)
+    assert len(found) == 1
+    spec = importlib.util.spec_from_file_location(f"_facade_{script.stem}", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    slave = getattr(module, found[0])
+    assert (slave.get_real, slave.get_integer, slave.get_boolean, slave.get_string) == (
+        spacecosim_fmukit.get_real, spacecosim_fmukit.get_integer, spacecosim_fmukit.get_boolean,
+        spacecosim_fmukit.get_string)
