@@ -5,7 +5,8 @@ processes, the variants interleaved so that load on the machine hits them alike:
 every signal at every step, and (for the demo, the cheapest steps) recording every 10th step and a *reads
 only* variant: the algorithm reads every recorded output after each step as it does for a log, but no message
 is written (``_Recording.record`` replaced by a no-op after the first record), which splits the cost of a log
-into reading the values out of the FMUs through FMI and writing them. The share is
+into reading the values out of the FMUs through FMI and writing them; and *TPS Reals only*: every signal but
+the TPS FMU's Integer, String and Boolean outputs (three FMI calls a step fewer). The share is
 (time with a log − time without) / time with a log, on the stepping time (FMU set-up excluded).
 """
 
@@ -29,6 +30,11 @@ mode, path = sys.argv[1], sys.argv[2]
 scenario = load_scenario(path)
 if mode == "every10":
     scenario = dataclasses.replace(scenario, record=dataclasses.replace(scenario.record, every=10))
+if mode == "tps-reals":
+    tps = scenario.fmus["tps"].model.variables.values()
+    kept = [f"tps.{v.name}" for v in tps if v.causality in ("input", "output") and v.type == "Real"]
+    scenario = dataclasses.replace(scenario, record=dataclasses.replace(
+        scenario.record, signals=("tether.*", "radiation.*", *kept)))
 if mode == "reads":
     first = execution._Recording.record
     execution._Recording.record = lambda self, t_ns, k: first(self, t_ns, k) if k == 0 else None
@@ -40,7 +46,7 @@ sys.stdout.flush()
 os._exit(0)
 """
 VARIANTS = {"none": "no log", "every1": "MCAP, every step", "every10": "MCAP, every 10th step",
-            "reads": "reads only, no messages"}
+            "reads": "reads only, no messages", "tps-reals": "MCAP, TPS Reals only"}
 
 
 def run(mode: str, scenario: str) -> dict:
@@ -53,8 +59,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    plan = [(scenario, mode) for scenario in SCENARIOS
-            for mode in (("none", "every1", "every10", "reads") if scenario == DEMO else ("none", "every1"))]
+    demo_modes, other_modes = ("none", "every1", "every10", "reads", "tps-reals"), ("none", "every1")
+    plan = [(scenario, mode) for scenario in SCENARIOS for mode in (demo_modes if scenario == DEMO else other_modes)]
     times: dict[tuple[str, str], list[float]] = {key: [] for key in plan}
     results: dict[tuple[str, str], dict] = {}
     for _ in range(args.repeats):
