@@ -176,3 +176,18 @@ def test_an_fmu_with_a_step_multiple_is_recorded_at_its_own_communication_points
     assert times["/a"] == [round(0.01 * k, 9) for k in range(13)]
     assert times["/b"] == [0.0, 0.04, 0.08, 0.12]
     assert [m["steps"] for t, _, m in messages if t == "/b"] == [0.0, 1.0, 2.0, 3.0]
+
+
+@pytest.mark.parametrize(("every", "times_a", "times_b"), [
+    (5, [0, 5, 10, 12], [0, 12]),  # the end (k = 12) is off the every-grid: each FMU once more, at the end
+    (3, [0, 3, 6, 9, 12], [0, 12]),  # the end is on every grid: recorded once, not twice
+])
+def test_decimated_and_multi_rate_recording_always_ends_at_the_last_time_once(oscillator, tmp_path, every, times_a,
+                                                                              times_b):
+    """b's step multiple is 4: a is recorded at k ≡ 0 (mod every), b where k is also ≡ 0 (mod 4), each at k = 12."""
+    result = run_scenario(load_scenario(oscillator(stop=0.12, step=0.01, every=every, multiple_b=4)),
+                          tmp_path / "logs")
+    _, messages = read_log(result.log_path)
+    times = {topic: [round(m["sim_time_s"], 9) for t, _, m in messages if t == topic] for topic in ("/a", "/b")}
+    assert times["/a"] == [round(0.01 * k, 9) for k in times_a]
+    assert times["/b"] == [round(0.01 * k, 9) for k in times_b]
