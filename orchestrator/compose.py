@@ -286,15 +286,19 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 
 def apply_overrides(composed: Composed, overrides: Mapping[str, Any], problems: list[Problem]) -> None:
-    """Set ``simulation.<key>`` and ``<fmu>.<parameter>`` values; each is placed on the command line."""
+    """Set ``simulation.<key>`` (``simulation.<table>.<key>`` in a sub-table) and ``<fmu>.<parameter>`` values;
+    each is placed on the command line."""
     document = composed.document
     for key, value in overrides.items():
         head, _, tail = key.partition(".")
         if not tail:
             problems.append(Problem(COMMAND_LINE, f"--set {key}", "expected <fmu>.<parameter> or simulation.<key>"))
             continue
-        if head == "simulation":
-            table, target = document.setdefault("simulation", {}), join_key("simulation", tail)
+        if head == "simulation":  # simulation.step, or a key of a sub-table: simulation.step_control.tolerance
+            *path, tail = tail.split(".")
+            table, target = document.setdefault("simulation", {}), join_key("simulation", ".".join((*path, tail)))
+            for part in path:
+                table = table.setdefault(part, {}) if isinstance(table, dict) else None
         else:
             fmus = document.get("fmus")
             instance = fmus.get(head) if isinstance(fmus, dict) else None

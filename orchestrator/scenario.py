@@ -70,7 +70,9 @@ DEFAULT_ISOLATION = "process"
 
 SIMULATION_KEYS = {"name", "epoch", "start", "stop", "stop_when", "step", "algorithm", "description", "on_nonfinite",
                    "step_control", "event_tolerance", "isolation", "step_timeout"}
-STEP_CONTROL_KEYS = {"tolerance", "absolute_tolerance", "min_step", "max_step", "log_rejected", "signals"}
+STEP_CONTROL_KEYS = {"error_test", "tolerance", "absolute_tolerance", "min_step", "max_step", "log_rejected",
+                     "signals"}
+ERROR_TESTS = ("step-doubling", "bounded-difference")  # orchestrator/stepcontrol.py
 DEFAULT_EVENT_TOLERANCE_NS = 1_000_000  # 1 ms: events located to this with step control
 ON_NONFINITE = ("warn", "stop", "ignore")  # what a NaN or infinite output does to a run
 FMU_KEYS = {"fmu", "step_multiple", "parameters", "isolation", "python", "step_timeout"}
@@ -206,7 +208,8 @@ class StepControl:
     min_step_ns: int
     max_step_ns: int
     log_rejected: bool = False  # an /events debug line for every rejected step
-    signals: tuple[str, ...] = ()  # glob patterns of Real outputs the error test measures besides the connected
+    signals: tuple[str, ...] = ()  # glob patterns of Real outputs the error test measures (see error_test)
+    error_test: str = "step-doubling"  # or "bounded-difference" (ERROR_TESTS)
 
 
 @dataclass(frozen=True)
@@ -518,9 +521,15 @@ class _Checker:
         if not isinstance(signals, list) or not all(isinstance(p, str) for p in signals):
             self.problem(f"{prefix}signals", f"must be a list of glob patterns (\"tps.heat_*\"), got {show(signals)}")
             signals = []
+        error_test = spec.get("error_test", ERROR_TESTS[0])
+        if error_test not in ERROR_TESTS:
+            self.problem(f"{prefix}error_test", f"must be one of {', '.join(map(repr, ERROR_TESTS))}, "
+                         f"got {show(error_test)}")
+            return None
         if None in (tolerance, absolute, low, high):
             return None
-        return StepControl(float(tolerance), float(absolute), low, high, bool(log_rejected), tuple(signals))
+        return StepControl(float(tolerance), float(absolute), low, high, bool(log_rejected), tuple(signals),
+                           error_test)
 
     def name(self, value: Any, key: str) -> str | None:
         """The scenario name: it names the default log file ``<name>-<UTC stamp>.mcap``."""

@@ -8,12 +8,23 @@ control in an FMI compatible master algorithm", §3, and of MasterSim's step-siz
 at t the system takes one step of h (coupling outputs y₁), is rolled back, and takes two steps of h/2 (y₂). For
 the first-order coupling of Jacobi and Gauss–Seidel with inputs held over a step, Richardson's estimate of the
 local error of y₂ is (y₂ − y₁)/(2¹ − 1) = y₂ − y₁. Per coupling signal (the connected outputs) it is weighed by
-``absolute_tolerance + tolerance·max(|y₁|, |y₂|)``; the largest weighed error e decides. e ≤ 1: the two half
-steps are kept (the more accurate result) and the next step is h·min(2, max(0.2, 0.9·e^(−1/2))) (the local
-error of a first-order method grows as h², Hairer, Nørsett & Wanner, *Solving ODEs I*, §II.4); e > 1: the step
-is rolled back and retried with h·max(0.2, 0.9·e^(−1/2)), never below ``min_step`` (a step at ``min_step`` is
+``absolute_tolerance + tolerance·max(|y₁|, |y₂|)``; the largest weighed error, taken per unit step (times
+``step``/h), is e. e ≤ 1: the two half steps are kept (the more accurate result) and the next step is
+h·min(2, max(0.2, 0.9/e)) (the local error of a first-order method grows as h², Hairer, Nørsett & Wanner,
+*Solving ODEs I*, §II.4, so its error per unit step as h); e > 1: the step is rolled back and retried with
+h·max(0.2, min(0.9, 0.9/e)), never below ``min_step`` (a step at ``min_step`` is
 accepted whatever its error, and counted). Steps stay on the integer-nanosecond grid and end exactly on the
 stop time and on the time of every scheduled event.
+
+**Bounded difference** (``error_test = "bounded-difference"``: the ``boundeddifference`` step-size constraint
+of INTO-CPS's Maestro, ``VarStepConstraint.BoundedDifferenceConstraint``, with its abstol and reltol): the step
+of h is taken once, and the change of each measured signal over it, |y(t + h) − y(t)|, is weighed by
+``absolute_tolerance + tolerance·max(|y(t)|, |y(t + h)|)``; the largest weighed change e decides as above, with
+the exponent of a change that grows as h: next step h·min(2, max(0.2, 0.9/e)). It bounds how far a signal
+moves between two communication points — what an FMU that samples its inputs at the communication points (a
+heating history, a peak) needs — where step doubling sees nothing: outputs that are algebraic in fresh inputs
+are the same after one step or two. It measures the ``signals`` of the scenario (the connected outputs when
+none are named) and costs one step per accepted step instead of three.
 
 **Events** (``stop_when``): when the flag is true at the end of an accepted step [t, t + h] but was false at t,
 the step is rolled back and the first time the flag is true is bracketed by bisection (each trial from the
@@ -77,7 +88,9 @@ class AdaptiveStepper:
                  extra_signals: Sequence[tuple[object, int]] = ()):
         self.algorithm = algorithm
         self.rollback = Rollback(slaves, algorithm)
-        measured = {(id(values), i): (values, i) for values, i in (*coupling_signals(links), *extra_signals)}
+        self.bounded = control is not None and control.error_test == "bounded-difference"
+        chosen = extra_signals if self.bounded and extra_signals else (*coupling_signals(links), *extra_signals)
+        measured = {(id(values), i): (values, i) for values, i in chosen}
         self.signals = list(measured.values())
         self.control = control
         self.h_ns = self.reference_ns = step_ns
@@ -107,6 +120,17 @@ class AdaptiveStepper:
             error = max(error, abs(y2 - y1) / weight)
         return alive, error * self.reference_ns / h_ns  # per unit step: per scenario step
 
+    def _bounded(self, t_ns: int, h_ns: int) -> tuple[bool, float]:
+        """One step of h from t; returns (alive, the largest weighed change of a measured signal over it)."""
+        before = self._values()
+        alive = self._step(t_ns, h_ns)
+        control = self.control
+        change = 0.0
+        for y0, y1 in zip(before, self._values(), strict=True):
+            weight = control.absolute_tolerance + control.tolerance * max(abs(y0), abs(y1))
+            change = max(change, abs(y1 - y0) / weight)
+        return alive, change
+
     def advance(self, t_ns: int, limit_ns: int | None) -> tuple[bool, int]:
         """One accepted step from t (not beyond ``limit_ns``); returns (alive, its end t + h [ns]).
 
@@ -119,7 +143,7 @@ class AdaptiveStepper:
         while True:
             proposed = max(control.min_step_ns, min(self.h_ns, control.max_step_ns))
             h_ns = proposed if limit_ns is None else min(proposed, limit_ns - t_ns)
-            alive, error = self._doubled(t_ns, h_ns)
+            alive, error = self._bounded(t_ns, h_ns) if self.bounded else self._doubled(t_ns, h_ns)
             factor = SAFETY / error if error > 0 else GROWTH_MAX
             if error <= 1.0 or h_ns <= control.min_step_ns or not alive:
                 if h_ns == proposed:  # a whole step (not one cut short by the limit): its error sets the next
@@ -150,7 +174,7 @@ class AdaptiveStepper:
     def _to(self, t_ns: int, end_ns: int) -> bool:
         """From t to ``end_ns`` the way an accepted step of that size is taken (two halves with step control)."""
         h_ns = end_ns - t_ns
-        if self.control is None:
+        if self.control is None or self.bounded:
             return self._step(t_ns, h_ns)
         half = h_ns // 2
         return self._step(t_ns, half) and self._step(t_ns + half, h_ns - half)

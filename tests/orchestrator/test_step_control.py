@@ -1,4 +1,5 @@
-"""Adaptive communication steps (step doubling with rollback) and events located by bisection.
+"""Adaptive communication steps (step doubling or bounded difference, with rollback) and events located by
+bisection.
 
 The coupled oscillator of tests/mock_systems.py has the closed form x1 = cos t, x2 = −sin t; its discrete
 answers are first order in the step, so with the error per unit step held to the tolerance the global error is
@@ -157,6 +158,8 @@ def test_step_control_refuses_fmus_without_state_and_step_multiples(oscillator, 
     ("[simulation.step_control]\ntolerance = 2.0\n", "simulation.step_control.tolerance"),
     ("[simulation.step_control]\ntolerance = 1e-4\nmin_step = 0.1\n", "simulation.step_control"),
     ("[simulation.step_control]\ntolerance = 1e-4\nbogus = 1\n", "simulation.step_control.bogus"),
+    ("[simulation.step_control]\ntolerance = 1e-4\nerror_test = \"richardson\"\n",
+     "simulation.step_control.error_test"),
 ])
 def test_bad_step_control_is_a_problem_with_its_key(oscillator, text, key):
     with pytest.raises(ScenarioError) as caught:
@@ -239,3 +242,74 @@ def test_signals_add_downstream_outputs_to_the_error_test():
     (coarse_steps, coarse_error), (fine_steps, fine_error) = results[()], results[("k.y",)]
     assert coarse_steps < 10 and fine_steps > 10 * coarse_steps
     assert fine_error < coarse_error / 10
+
+
+# ----------------------------------------------------------------------------------------------- bounded difference
+
+
+def pulse_system():
+    """s.y: a Gaussian pulse of 1e5 at t = 5 s, width 0.5 s (a function of time alone, like a heat flux of a
+    trajectory that needs no input); k samples it at the communication points and keeps the largest sample."""
+    def keep_peak(t_s, h_s, v):
+        v["peak"] = max(v["peak"], v["u"])
+
+    return {"s": MockSlave("s", outputs={"y": lambda t, v: 1e5 * math.exp(-(((t - 5.0) / 0.5) ** 2))}),
+            "k": MockSlave("k", inputs={"u": 0.0}, state={"peak": 0.0}, outputs={"peak": lambda t, v: v["peak"]},
+                           on_step=keep_peak)}
+
+
+PULSE_LINK = (Connection(SignalRef("s", "y"), SignalRef("k", "u")),)
+
+
+def pulse_run(error_test, tmp_path=None, *, tolerance=0.02):
+    slaves = pulse_system()
+    scenario = scenario_of(slaves, PULSE_LINK, step_s=0.1, stop_s=10.0)
+    control = StepControl(tolerance, 1.0, 1_000_000, 2 * NS, signals=("s.y",), error_test=error_test)
+    scenario = replace(scenario, simulation=replace(scenario.simulation, step_control=control))
+    return scenario, run(scenario, slaves, None if tmp_path is None else tmp_path / "pulse.mcap")
+
+
+def test_bounded_difference_bounds_every_accepted_change_where_step_doubling_sees_nothing(tmp_path):
+    """Step doubling: s.y is the same after one step or two (it depends on time only), so no step is rejected
+    and the steps grow to max_step across the pulse. Bounded difference: every accepted step moves s.y by at
+    most absolute_tolerance + tolerance·max(|y|) (read back from the log), and the pulse is resolved: its
+    sampled peak within 1 % of the closed form's 1e5, in some 10² steps where step doubling takes 10. (It bounds
+    changes, not the error of a sampled peak: near a flat top the steps grow again; docs/orchestrator.md.)"""
+    _, doubled = pulse_run("step-doubling")
+    assert doubled.steps_rejected == 0 and doubled.steps <= 10
+
+    scenario, bounded = pulse_run("bounded-difference", tmp_path)
+    assert bounded.steps_rejected > 0 and 50 < bounded.steps < 1000
+    epoch_ns = scenario.simulation.epoch_ns
+    samples = [(t - epoch_ns, value["y"]) for topic, t, value in read_log_messages(tmp_path / "pulse.mcap")
+               if topic == "/s"]
+    assert len(samples) == bounded.steps + 1 and samples[-1][0] == 10 * NS
+    for (_, y0), (_, y1) in zip(samples, samples[1:], strict=False):
+        assert abs(y1 - y0) <= 1.0 + 0.02 * max(abs(y0), abs(y1)), (y0, y1)
+    assert 0.99e5 < bounded.outputs["k.peak"] <= 1e5
+
+
+def test_bounded_difference_rejected_steps_leave_no_trace(tmp_path):
+    """The accepted steps, replayed on a fixed schedule (one step each, no rollback), give the run's values."""
+    scenario, summary = pulse_run("bounded-difference", tmp_path)
+    epoch_ns = scenario.simulation.epoch_ns
+    times = [t - epoch_ns for topic, t, _ in read_log_messages(tmp_path / "pulse.mcap") if topic == "/k"]
+    fresh = pulse_system()
+    for slave in fresh.values():
+        slave.instantiate()
+        slave.initialize({}, 0.0, None)
+    master = make_algorithm("jacobi", link_slaves(fresh, PULSE_LINK), list(fresh), PULSE_LINK, NS // 10)
+    master.initialize()
+    for t0, t1 in zip(times, times[1:], strict=False):
+        master.step_by(t0 / NS, (t1 - t0) / NS)
+    assert fresh["k"].get_values(["peak"])["peak"] == summary.outputs["k.peak"]
+
+
+def test_step_control_keys_can_be_set_from_the_command_line(oscillator):
+    path = with_step_control(oscillator(stop=2.0, step=0.01))
+    control = load_scenario(path, {"simulation.step_control.tolerance": 1e-3,
+                                   "simulation.step_control.error_test": "bounded-difference"}).simulation.step_control
+    assert (control.tolerance, control.error_test) == (1e-3, "bounded-difference")
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario(path, {"simulation.step.tolerance": 1e-3})
+    assert [(p.file, p.key) for p in caught.value.problems] == [("(command line)", "--set simulation.step.tolerance")]
