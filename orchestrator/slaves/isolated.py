@@ -106,6 +106,7 @@ class IsolatedSlave(Slave):
         self._strings_set: dict[int, SharedPort] = {}
         self._fresh = False  # the every-step ports hold the FMU's current values
         self._owed: list[str] = []  # the calls whose answers have not been read yet, in order
+        self._save_ahead = b""  # a save into a kept state, sent ahead of the next command (save_state)
         self._step_start_s = 0.0
         self._deadline: float | None = None
         self._process: subprocess.Popen | _ForkedWorker | None = None
@@ -214,13 +215,23 @@ class IsolatedSlave(Slave):
         if self._strings_set or self._ended_how is not None or self.step_timeout_s is not None:
             self._send(self._strings_frame() + t.STEP if self._strings_set else t.STEP, "fmi2DoStep")
             return
+        ahead = self._save_ahead
+        if ahead:  # a rollback's save goes with the step: one write, no round trip of its own
+            self._save_ahead = b""
+            self._owed.append("fmi2GetFMUstate")
         self._owed.append("fmi2DoStep")  # the common case, in short: one byte, no time limit
         try:
-            os.write(self._command_fd, t.STEP)
+            os.write(self._command_fd, ahead + t.STEP if ahead else t.STEP)
         except BrokenPipeError:
             raise self._died(self._owed[0]) from None
 
     def finish_step(self) -> bool:
+        if len(self._owed) > 1:  # the answer to a save sent ahead of the step comes first
+            op, payload = self._receive()
+            if op is t.FAILED:
+                with contextlib.suppress(FmuError):  # the step's own answer (the save's error is the one)
+                    self._collect()
+                raise self._failure(payload)
         if self._deadline is None and self._poller.poll(POLL_MS) and not self._every_step_strings:
             op = os.read(self._reply_fd, 1)  # the common case, in short: answered within POLL_S, OK
             if op == t.OK and len(self._owed) == 1:
@@ -274,9 +285,17 @@ class IsolatedSlave(Slave):
 
     # ------------------------------------------------------------------ state (kept in the worker)
     def save_state(self, into: _WorkerState | None = None) -> _WorkerState:
-        """fmi2GetFMUstate in the worker; the handle names the state the worker keeps."""
+        """fmi2GetFMUstate in the worker; the handle names the state the worker keeps.
+
+        Saving into a kept state (``into``, what a rollback does before every step) is sent ahead of the next
+        command, in the same write (the worker serves commands in order, so it saves before it steps); its
+        answer is read with that command's, and an error is raised there, naming fmi2GetFMUstate."""
         if not self.can_save_state:
             raise self._no_state("fmi2GetFMUstate")
+        if into is not None and self._ended_how is None and not self._save_ahead:
+            self._save_ahead = t.SAVE + t.state_key(into.key)
+            into.time_s, into.phase = self.time_s, self._state
+            return into
         key, time_s, phase = self._call("save_state", None if into is None else into.key)
         return _WorkerState(key, time_s, phase)
 
@@ -327,11 +346,15 @@ class IsolatedSlave(Slave):
 
     # ------------------------------------------------------------------ the channel
     def _send(self, data: bytes, call: str) -> None:
-        """Write one command and note the answer it is owed (with its deadline when there is a time limit)."""
+        """Write one command (after a save sent ahead of it) and note the answers it is owed (with the deadline
+        of the first when there is a time limit)."""
         if self._ended_how is not None:
             raise FmuProcessError(self.name, call, self.time_s, self._ended_how, self._log_tail())
         if self.step_timeout_s is not None and not self._owed:
-            self._deadline = time.monotonic() + self._limit(call)
+            self._deadline = time.monotonic() + self._limit("fmi2GetFMUstate" if self._save_ahead else call)
+        if self._save_ahead:
+            data, self._save_ahead = self._save_ahead + data, b""
+            self._owed.append("fmi2GetFMUstate")
         self._owed.append(call)
         try:
             t.write_all(self._command_fd, data)

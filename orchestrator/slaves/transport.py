@@ -36,6 +36,7 @@ GET = b"G"  # u16 port index follows: read that port into shared memory; reply O
 REFRESH = b"A"  # read every every-step port into shared memory; reply OK
 STRINGS = b"T"  # u32 length + pickle {port index: [bytes | None, ...]}: String values set since the last call
 CALL = b"C"  # u32 length + pickle (method, args): a slow call; reply RESULT or FAILED
+SAVE = b"V"  # u32 key follows: fmi2GetFMUstate into that saved state (sent ahead of the next command); reply OK
 # worker → master
 OK = b"0"
 ENDED = b"E"  # the step ended the run (Discard with Terminated); the every-step ports are filled in
@@ -210,6 +211,14 @@ def port_index(index: int) -> bytes:
 
 def read_port_index(fd: int) -> int:
     return _INDEX.unpack(read_exact(fd, 2))[0]
+
+
+def state_key(key: int) -> bytes:
+    return _LENGTH.pack(key)
+
+
+def read_state_key(fd: int) -> int:
+    return _LENGTH.unpack(read_exact(fd, 4))[0]
 
 
 def python_identity() -> dict[str, object]:

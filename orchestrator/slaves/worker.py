@@ -67,6 +67,10 @@ class _Worker:
                         os.write(self.reply_fd, answer)  # the common case: one byte is never written in part
                     else:
                         self.reply(answer)
+                elif op == t.SAVE:
+                    method = "save_state"
+                    self.call_save_state(t.read_state_key(fd))
+                    os.write(self.reply_fd, t.OK)
                 elif op == t.STRINGS:
                     self.take_strings(t.read_payload(fd))
                 elif op == t.GET:
