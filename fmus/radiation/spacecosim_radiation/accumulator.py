@@ -2,10 +2,11 @@
 
 Each :meth:`DoseAccumulator.advance` integrates the GCR and SPE dose exactly over the step with r held
 (:meth:`.RadiationEnvironment.step_dose_rem`) and appends a step record ``(t_start, t_end, r, onset,
-cumulative dose at the start, cumulative dose at the end)`` to one deque per trailing window.
+cumulative dose at the start, cumulative dose at the end)`` to one table of step records that the trailing
+windows share (:class:`StepRecords`: one float64 row per step, one first row per window).
 
 Trailing window of width W at time t: ``D_W(t) = C(t) − C(t − W)``, with C the cumulative dose. Records that
-ended at or before ``t − W`` are dropped from the left; the oldest record left straddles ``t − W`` (or starts
+ended at or before ``t − W`` leave the window from the left; the oldest record left straddles ``t − W`` (or starts
 after it, at the beginning of the run), and ``C(t − W) = C_start + dose over [t_start, t − W]`` re-integrated
 exactly with that record's r and onset. The window dose is therefore exact to rounding (~1e-14 rem), not an
 approximation by whole steps, whatever the step size; memory is one record per step inside the window
@@ -17,7 +18,7 @@ points (a maximum between two points, possible during an SPE, is not resolved; u
 
 from __future__ import annotations
 
-from collections import deque
+import numpy as np
 
 from .errors import RadiationParameterError
 from .model import RadiationEnvironment
@@ -62,7 +63,7 @@ class DoseAccumulator:
         self.dose_365day_rem = 0.0
         self.dose_30day_max_rem = 0.0
         self.dose_365day_max_rem = 0.0
-        self._windows = ((WINDOW_30DAY_S, deque()), (WINDOW_365DAY_S, deque()))
+        self._records = StepRecords(2)  # window 0: 30 days, window 1: 365 days
         self._update_rates(check_distance(distance_au), onset_s)
 
     def _update_rates(self, distance_au: float, onset_s: float) -> None:
@@ -93,23 +94,71 @@ class DoseAccumulator:
         self.cumulative_dose_rem = c_end
         self.t_s = t_end_s
         if dt > 0.0:
-            record = (t_start, t_end_s, distance_au, onset_s, c_start, c_end)
-            (w30, q30), (w365, q365) = self._windows
-            q30.append(record)
-            q365.append(record)
-            self.dose_30day_rem = self._window_dose(q30, t_end_s - w30, c_end)
-            self.dose_365day_rem = self._window_dose(q365, t_end_s - w365, c_end)
+            records = self._records
+            records.append(t_start, t_end_s, distance_au, onset_s, c_start, c_end)
+            self.dose_30day_rem = self._window_dose(0, t_end_s - WINDOW_30DAY_S, c_end)
+            self.dose_365day_rem = self._window_dose(1, t_end_s - WINDOW_365DAY_S, c_end)
             if self.dose_30day_rem > self.dose_30day_max_rem:
                 self.dose_30day_max_rem = self.dose_30day_rem
             if self.dose_365day_rem > self.dose_365day_max_rem:
                 self.dose_365day_max_rem = self.dose_365day_rem
         self._update_rates(distance_au, onset_s)
 
-    def _window_dose(self, records: deque, cutoff_s: float, c_now: float) -> float:
-        while records and records[0][1] <= cutoff_s:
-            records.popleft()
-        t_start, t_end, r, onset, c_start, _ = records[0]
+    def _window_dose(self, window: int, cutoff_s: float, c_now: float) -> float:
+        t_start, _, r, onset, c_start, _ = self._records.first_ending_after(window, cutoff_s)
         if cutoff_s <= t_start:
             return c_now - c_start
         gcr, spe = self.environment.step_dose_rem(t_start, cutoff_s - t_start, r, onset)
         return c_now - (c_start + gcr + spe)
+
+
+class StepRecords:
+    """Step records ``(t_start [s], t_end [s], r [AU], onset [s], C_start [rem], C_end [rem])`` in one float64
+    table, with the first row still inside each of ``windows`` trailing windows.
+
+    The rows the widest window has left are dropped when they are half the table; pickling (the FMU state)
+    copies the live rows only, as one block of memory (a deque of tuples pickled element by element made
+    saving the state cost more than the step). Values read back are the Python floats that were appended.
+    """
+
+    COLUMNS = 6
+
+    def __init__(self, windows: int, capacity: int = 256):
+        self.rows = np.empty((capacity, self.COLUMNS))
+        self.count = 0
+        self.first = [0] * windows
+
+    def append(self, *record: float) -> None:
+        if self.count == len(self.rows):
+            self._make_room()
+        self.rows[self.count] = record
+        self.count += 1
+
+    def first_ending_after(self, window: int, cutoff_s: float) -> list[float]:
+        """The oldest record of ``window`` that ends after ``cutoff_s`` (the records before it leave the window);
+        there is one: the last appended record ends after the cutoff."""
+        first, rows = self.first[window], self.rows
+        while first < self.count - 1 and rows[first, 1] <= cutoff_s:
+            first += 1
+        self.first[window] = first
+        return rows[first].tolist()
+
+    def _make_room(self) -> None:
+        dropped = min(self.first)
+        live = self.rows[dropped:self.count]
+        if dropped < len(self.rows) // 2:
+            self.rows = np.empty((2 * len(self.rows), self.COLUMNS))
+        self.rows[:len(live)] = live.copy()
+        self.count = len(live)
+        self.first = [first - dropped for first in self.first]
+
+    def __getstate__(self) -> dict[str, object]:
+        dropped = min(self.first)
+        return {"rows": self.rows[dropped:self.count].copy(), "first": [f - dropped for f in self.first]}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        live = state["rows"]
+        self.rows = np.empty((max(256, 2 * len(live)), self.COLUMNS))
+        self.rows[:len(live)] = live
+        self.count = len(live)
+        self.first = list(state["first"])
