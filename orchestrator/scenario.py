@@ -122,6 +122,11 @@ class FmuModel:
     fmi_version: str = "2.0"  # "2.0" or "3.0"
     unsupported: Mapping[str, str] = field(default_factory=dict)  # variables left out of ``variables``: why
 
+    @property
+    def is_fmi3(self) -> bool:
+        """An FMI 3.0 FMU (hosted by ``Fmu3Slave``), not an FMI 2.0 one."""
+        return self.fmi_version.startswith("3.")
+
 
 @dataclass(frozen=True)
 class FmuInstance:

@@ -21,7 +21,7 @@ from .mock import MockSlave, MockVariable
 def fmu_slave_class(model: FmuModel) -> type[FmuSlave] | type[Fmu3Slave]:
     """The in-process slave class of an FMU: ``Fmu3Slave`` for FMI 3.0, ``FmuSlave`` for FMI 2.0 (the
     constructors take the same arguments)."""
-    return Fmu3Slave if model.fmi_version.startswith("3.") else FmuSlave
+    return Fmu3Slave if model.is_fmi3 else FmuSlave
 
 
 def in_process_slave(instance: FmuInstance) -> Slave:

@@ -16,7 +16,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from functools import partial
 
-from ..scenario import Value, Variable
+from ..scenario import FmuModel, Value, Variable
 
 # The C type of one value, per FMI type of the get/set calls (``Variable.fmi_type``), by FMI version.
 FMI2_C_TYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int, "String": ctypes.c_char_p}
@@ -24,7 +24,6 @@ FMI3_C_TYPES = {"Float64": ctypes.c_double, "Float32": ctypes.c_float, "Int8": c
                 "Int16": ctypes.c_int16, "UInt16": ctypes.c_uint16, "Int32": ctypes.c_int32,
                 "UInt32": ctypes.c_uint32, "Int64": ctypes.c_int64, "UInt64": ctypes.c_uint64,
                 "Boolean": ctypes.c_bool, "String": ctypes.c_char_p}
-C_TYPES = FMI2_C_TYPES
 KINDS = ("Real", "Integer", "Boolean", "String")
 KIND_OF = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean", "String": "String",
            "Float64": "Real", "Float32": "Real", **{name: "Integer" for name in FMI3_C_TYPES if "Int" in name}}
@@ -58,15 +57,26 @@ class Port:
         self.read, self.write = partial(getter, *arrays), partial(setter, *arrays)
 
 
-def ports_by_kind(variables: Mapping[str, Variable], names: Sequence[str],
-                  c_types: Mapping[str, type] = FMI2_C_TYPES) -> dict[str, Port]:
-    """One ``Port`` per FMI type (``Variable.fmi_type``) for the named variables, in the order given, keyed by
-    that type; ``c_types``: the C types of the FMI version (``FMI2_C_TYPES``, ``FMI3_C_TYPES``)."""
+def c_types_of(model: FmuModel) -> Mapping[str, type]:
+    """The C types of a model's FMI version (``FMI3_C_TYPES`` for FMI 3.0, ``FMI2_C_TYPES`` for FMI 2.0)."""
+    return FMI3_C_TYPES if model.is_fmi3 else FMI2_C_TYPES
+
+
+def variables_by_type(variables: Mapping[str, Variable], names: Sequence[str]) -> dict[str, list[Variable]]:
+    """The named variables grouped by FMI type (``Variable.fmi_type``), in the order given: one port each."""
     by_type: dict[str, list[Variable]] = {}
     for name in names:
         variable = variables[name]
         by_type.setdefault(variable.fmi_type, []).append(variable)
-    return {fmi_type: Port(fmi_type, members, c_types) for fmi_type, members in by_type.items()}
+    return by_type
+
+
+def ports_by_kind(variables: Mapping[str, Variable], names: Sequence[str],
+                  c_types: Mapping[str, type] = FMI2_C_TYPES) -> dict[str, Port]:
+    """One ``Port`` per FMI type (``Variable.fmi_type``) for the named variables, in the order given, keyed by
+    that type; ``c_types``: the C types of the FMI version (``FMI2_C_TYPES``, ``FMI3_C_TYPES``)."""
+    return {fmi_type: Port(fmi_type, members, c_types)
+            for fmi_type, members in variables_by_type(variables, names).items()}
 
 
 def port_values(port: Port) -> list[Value]:

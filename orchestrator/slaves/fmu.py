@@ -37,7 +37,7 @@ from fmpy.logging import addLoggerProxy
 from .. import internals
 from ..errors import FmuError
 from ..scenario import FmuInstance, Value, Variable
-from .base import KINDS, Port, Slave, ports_by_kind
+from .base import FMI2_C_TYPES, KINDS, Port, Slave, ports_by_kind
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 LOG_TAIL_LINES = 20
@@ -111,11 +111,32 @@ class FmiStatusMapping:
             raise error from exc
 
 
-class FmuSlave(FmiStatusMapping, Slave):
+class FmiPorts:
+    """Ports bound to an FMU instance's own FMI functions (shared by the FMI 2.0 and FMI 3.0 slaves): needs
+    ``variables``, ``c_types`` (the C types of the FMI version) and ``bind``."""
+
+    c_types: Mapping[str, type]
+
+    def port(self, names: Sequence[str], *, every_step: bool = False) -> dict[str, Port]:  # noqa: ARG002
+        """Ports (one per FMI type) for the named variables, bound to this instance's FMI functions."""
+        ports = ports_by_kind(self.variables, names, self.c_types)
+        for port in ports.values():
+            self.bind(port)
+        return ports
+
+    def bind(self, port: Port) -> None:
+        """Bind a port of this FMU's variables (of ``c_types``) to its FMI functions; its arrays may live
+        anywhere, e.g. in memory shared with another process (the worker of an isolated FMU)."""
+        raise NotImplementedError
+
+
+class FmuSlave(FmiPorts, FmiStatusMapping, Slave):
     """One instance of an FMI 2.0 co-simulation FMU in this process (the lifecycle of ``Slave``).
 
     ``close`` is safe to call in any state, more than once, and after a Fatal error (it then only frees).
     """
+
+    c_types = FMI2_C_TYPES
 
     def __init__(self, instance: FmuInstance, unzip_root: Path | None = None, log: deque[str] | None = None):
         """``log`` receives the FMU's log lines (default: a deque of the last ``LOG_TAIL_LINES``)."""
@@ -162,17 +183,8 @@ class FmuSlave(FmiStatusMapping, Slave):
         self._guarded("fmi2ExitInitializationMode", self._fmu.exitInitializationMode)
         self._state = "stepping"
 
-    def port(self, names: Sequence[str], *, every_step: bool = False) -> dict[str, Port]:  # noqa: ARG002
-        """Ports (one per FMI type) for the named variables, bound to this instance's FMI functions."""
-        ports = ports_by_kind(self.variables, names)
-        for port in ports.values():
-            self.bind(port)
-        return ports
-
     def bind(self, port: Port) -> None:
-        """Bind a port of this FMU's variables to its FMI functions (its arrays may live anywhere, e.g. in
-        memory shared with another process)."""
-        port.bind(self._component, self._getters[port.kind], self._setters[port.kind])
+        port.bind(self._component, self._getters[port.fmi_type], self._setters[port.fmi_type])
 
     def set_values(self, values: Mapping[str, Value], call: str = "fmi2Set*") -> None:
         """Set variables by name (set-up and scheduled events only: resolves names)."""

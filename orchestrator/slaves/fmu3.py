@@ -21,7 +21,7 @@ import ctypes
 import shutil
 import struct
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from functools import partial
 from pathlib import Path
 
@@ -30,8 +30,8 @@ from fmpy.fmi3 import FMU3Slave, fmi3FMUState
 
 from .. import internals
 from ..scenario import FmuInstance, Value, Variable
-from .base import FMI3_C_TYPES, Port, Slave, ports_by_kind
-from .fmu import LOG_TAIL_LINES, STATUS, FmiStatusMapping, _address_call, _fresh_dir, _SavedState
+from .base import FMI3_C_TYPES, Port, Slave
+from .fmu import LOG_TAIL_LINES, STATUS, FmiPorts, FmiStatusMapping, _address_call, _fresh_dir, _SavedState
 
 # fmi3Status fmi3Get<T>/fmi3Set<T>(fmi3Instance, const fmi3ValueReference[], size_t nValueReferences,
 #                                  <T> values[], size_t nValues)
@@ -44,11 +44,13 @@ _DO_STEP_CALL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double,
                                  ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
 
 
-class Fmu3Slave(FmiStatusMapping, Slave):
+class Fmu3Slave(FmiPorts, FmiStatusMapping, Slave):
     """One instance of an FMI 3.0 co-simulation FMU in this process (the lifecycle of ``Slave``).
 
     ``close`` is safe to call in any state, more than once, and after a Fatal error (it then only frees).
     """
+
+    c_types = FMI3_C_TYPES
 
     def __init__(self, instance: FmuInstance, unzip_root: Path | None = None, log: deque[str] | None = None):
         self.name = instance.name
@@ -103,12 +105,9 @@ class Fmu3Slave(FmiStatusMapping, Slave):
         self._guarded("fmi3ExitInitializationMode", self._fmu.exitInitializationMode)
         self._state = "stepping"
 
-    def port(self, names: Sequence[str], *, every_step: bool = False) -> dict[str, Port]:  # noqa: ARG002
-        """Ports (one per FMI 3.0 type) for the named variables, bound to this instance's FMI functions."""
-        ports = ports_by_kind(self.variables, names, FMI3_C_TYPES)
-        for fmi_type, port in ports.items():
-            port.bind(self._instance, self._getters[fmi_type], self._setters[fmi_type], ctypes.c_size_t(port.count))
-        return ports
+    def bind(self, port: Port) -> None:
+        port.bind(self._instance, self._getters[port.fmi_type], self._setters[port.fmi_type],
+                  ctypes.c_size_t(port.count))
 
     def set_values(self, values: Mapping[str, Value], call: str = "fmi3Set*") -> None:  # noqa: ARG002
         """Set variables by name (set-up and scheduled events only: resolves names)."""

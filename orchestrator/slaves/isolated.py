@@ -44,7 +44,7 @@ from .. import internals
 from ..errors import FmuError, FmuProcessError
 from ..scenario import FmuInstance, Value, Variable
 from . import transport as t
-from .base import C_TYPES, Port, Slave
+from .base import Port, Slave, c_types_of, variables_by_type
 
 POLL_S = 0.1  # how often a waiting master checks for a stop request and the time limit
 POLL_MS = int(POLL_S * 1000)
@@ -54,26 +54,29 @@ EXIT_WAIT_S = 5.0  # a worker that closed, or whose pipe ended, has this long to
 # Set-up calls (instantiation imports the FMU's code, which takes seconds on a loaded machine) get at least this
 # long whatever step_timeout says: step_timeout is for the calls of the run.
 SETUP_TIMEOUT_S = 120.0
-SETUP_CALLS = frozenset(t.CALL_NAMES[call] for call in ("instantiate", "initialize", "port"))
+SETUP_CALLS = frozenset(names[call] for names in (t.CALL_NAMES, t.FMI3_CALL_NAMES)
+                        for call in ("instantiate", "initialize", "port"))
 OUTPUT_TAIL_LINES = 12
 REPOSITORY = Path(__file__).resolve().parents[2]  # the folder holding the ``orchestrator`` package
 
 
 
 class SharedPort(Port):
-    """A port whose numeric values live in the memory shared with the worker (String values are copied)."""
+    """A port whose numeric values live in the memory shared with the worker (String values are copied), in the
+    C types ``c_types`` of the FMU's FMI version."""
 
     __slots__ = ("index", "every_step", "offset")
 
-    def __init__(self, kind: str, variables: Sequence[Variable], index: int, every_step: bool,
-                 memory: t.SharedMemory):
-        super().__init__(kind, variables)
+    def __init__(self, fmi_type: str, variables: Sequence[Variable], index: int, every_step: bool,
+                 memory: t.SharedMemory, c_types: Mapping[str, type]):
+        super().__init__(fmi_type, variables, c_types)
         self.index = index
         self.every_step = every_step
         self.offset = -1
         if self.kind != "String":
-            self.offset = memory.allocate(ctypes.sizeof(C_TYPES[self.kind]) * self.count)
-            self.values = memory.array(C_TYPES[self.kind], self.count, self.offset)
+            ctype = c_types[self.fmi_type]
+            self.offset = memory.allocate(ctypes.sizeof(ctype) * self.count)
+            self.values = memory.array(ctype, self.count, self.offset)
 
 
 class IsolatedSlave(Slave):
@@ -94,6 +97,9 @@ class IsolatedSlave(Slave):
         self.can_save_state = instance.model.can_get_and_set_state
         self.can_serialize_state = instance.model.can_get_and_set_state and instance.model.can_serialize_state
         self.python = python or sys.executable
+        self._c_types = c_types_of(instance.model)
+        self._calls = t.FMI3_CALL_NAMES if instance.model.is_fmi3 else t.CALL_NAMES  # FMI calls, for errors
+        self._step_call = self._calls["step"]
         self.step_timeout_s = step_timeout_s
         self.time_s = 0.0
         self.worker: dict[str, object] = {}  # pid, executable and version of the worker, once it answered
@@ -138,7 +144,7 @@ class IsolatedSlave(Slave):
                     stdout=self._output, stderr=subprocess.STDOUT, env=environment)
         except OSError as exc:
             self._state = "failed"
-            raise FmuProcessError(self.name, "fmi2Instantiate", self.time_s,
+            raise FmuProcessError(self.name, self._calls["instantiate"], self.time_s,
                                   f"could not be started ({self.python}: {exc.strerror or exc})") from None
         finally:
             os.close(command_read)
@@ -146,7 +152,7 @@ class IsolatedSlave(Slave):
         self._poller = select.poll()
         self._poller.register(self._reply_fd, select.POLLIN)
         self._state = "instantiated"
-        self._send(t.frame(t.CALL, ("instantiate", (self.instance, str(self._scratch)))), "fmi2Instantiate")
+        self._send(t.frame(t.CALL, ("instantiate", (self.instance, str(self._scratch)))), self._calls["instantiate"])
 
     def _fork(self, command_read: int, reply_write: int) -> _ForkedWorker:
         """The worker as a child forked from this process (see ``_fork_is_safe``)."""
@@ -166,20 +172,15 @@ class IsolatedSlave(Slave):
     def initialize(self, parameters: Mapping[str, Value], start_s: float, stop_s: float | None) -> None:
         """Set up the experiment; waits for it and for the instantiation (which overlaps the other FMUs')."""
         self.time_s = start_s
-        self._send(t.frame(t.CALL, ("initialize", (dict(parameters), start_s, stop_s))),
-                   t.CALL_NAMES["initialize"])
+        self._send(t.frame(t.CALL, ("initialize", (dict(parameters), start_s, stop_s))), self._calls["initialize"])
         self._state = "stepping"
         self._collect()
 
     def port(self, names: Sequence[str], *, every_step: bool = False) -> dict[str, SharedPort]:
         """Ports whose values live in shared memory; ``every_step`` ones come back with every step's answer."""
-        by_kind: dict[str, list[Variable]] = {}
-        for name in names:
-            variable = self.variables[name]
-            by_kind.setdefault("Integer" if variable.type == "Enumeration" else variable.type, []).append(variable)
         ports = {}
-        for kind, members in by_kind.items():
-            port = SharedPort(kind, members, len(self._ports), every_step, self._memory)
+        for fmi_type, members in variables_by_type(self.variables, names).items():
+            port = SharedPort(fmi_type, members, len(self._ports), every_step, self._memory, self._c_types)
             if port.index >= t.MAX_PORTS:
                 raise ValueError(f"more than {t.MAX_PORTS} ports for FMU {self.name}")
             self._ports.append(port)
@@ -187,9 +188,9 @@ class IsolatedSlave(Slave):
                 self._fresh = False  # the new port holds nothing yet
                 if port.kind == "String":
                     self._every_step_strings.append(port)
-            self._send(t.frame(t.CALL, ("port", (port.index, port.kind, port.names, port.offset, every_step))),
-                       t.CALL_NAMES["port"])
-            ports[kind] = port
+            self._send(t.frame(t.CALL, ("port", (port.index, port.fmi_type, port.names, port.offset, every_step))),
+                       self._calls["port"])
+            ports[fmi_type] = port
         return ports
 
     def set_values(self, values: Mapping[str, Value], call: str = "fmi2Set*") -> None:
@@ -212,9 +213,9 @@ class IsolatedSlave(Slave):
         times[1] = step_s
         self._step_start_s = time_s
         if self._strings_set or self._ended_how is not None or self.step_timeout_s is not None:
-            self._send(self._strings_frame() + t.STEP if self._strings_set else t.STEP, "fmi2DoStep")
+            self._send(self._strings_frame() + t.STEP if self._strings_set else t.STEP, self._step_call)
             return
-        self._owed.append("fmi2DoStep")  # the common case, in short: one byte, no time limit
+        self._owed.append(self._step_call)  # the common case, in short: one byte, no time limit
         try:
             os.write(self._command_fd, t.STEP)
         except BrokenPipeError:
@@ -252,11 +253,11 @@ class IsolatedSlave(Slave):
             self._collect()
         if port.every_step:
             self._send(self._strings_frame() + t.REFRESH if self._strings_set else t.REFRESH,
-                       f"fmi2Get{port.kind}")
+                       f"{self._calls['get']}{port.fmi_type}")
             ports = self._every_step_strings
         else:
             self._send((self._strings_frame() if self._strings_set else b"") + t.GET + t.port_index(port.index),
-                       f"fmi2Get{port.kind}")
+                       f"{self._calls['get']}{port.fmi_type}")
             ports = [port] if port.kind == "String" else []
         op, payload = self._receive()
         if op is not t.OK:
@@ -274,9 +275,9 @@ class IsolatedSlave(Slave):
 
     # ------------------------------------------------------------------ state (kept in the worker)
     def save_state(self, into: _WorkerState | None = None) -> _WorkerState:
-        """fmi2GetFMUstate in the worker; the handle names the state the worker keeps."""
+        """fmi2GetFMUstate (fmi3GetFMUState) in the worker; the handle names the state the worker keeps."""
         if not self.can_save_state:
-            raise self._no_state("fmi2GetFMUstate")
+            raise self._no_state(self._calls["save_state"])
         key, time_s, phase = self._call("save_state", None if into is None else into.key)
         return _WorkerState(key, time_s, phase)
 
@@ -290,7 +291,7 @@ class IsolatedSlave(Slave):
 
     def serialize_state(self, state: _WorkerState) -> bytes:
         if not self.can_serialize_state:
-            raise self._no_state("fmi2SerializeFMUstate")
+            raise self._no_state(self._calls["serialize_state"])
         return self._call("serialize_state", state.key)
 
     def deserialize_state(self, data: bytes) -> _WorkerState:
@@ -299,7 +300,7 @@ class IsolatedSlave(Slave):
 
     # ------------------------------------------------------------------ the end
     def terminate(self) -> None:
-        """fmi2Terminate in the worker (whose FmuSlave knows whether its FMU may still be terminated)."""
+        """fmi2Terminate in the worker (whose FMU slave knows whether its FMU may still be terminated)."""
         if self._state not in ("created", "terminated", "closed") and self._settled():
             self._state = "terminated"
             self._call("terminate", timeout_s=self._closing_timeout(), interruptible=False)
@@ -385,7 +386,7 @@ class IsolatedSlave(Slave):
             self._deadline = time.monotonic() + self._limit(self._owed[0])
         elif not self._owed:
             self._deadline = None
-        if op == t.RESULT and call == "fmi2Instantiate":
+        if op == t.RESULT and call == self._calls["instantiate"]:
             self.worker = payload
         return op, payload
 
@@ -408,7 +409,7 @@ class IsolatedSlave(Slave):
         if self._owed:
             self._collect(interruptible=interruptible, timeout_s=timeout_s)
         data = (self._strings_frame() if self._strings_set else b"") + t.frame(t.CALL, (method, args))
-        self._send(data, name or t.CALL_NAMES[method])
+        self._send(data, name or self._calls[method])
         return self._collect(interruptible=interruptible, timeout_s=timeout_s)
 
     def _strings_frame(self) -> bytes:
@@ -443,7 +444,7 @@ class IsolatedSlave(Slave):
                                exit_code=self._process.returncode if self._process is not None else None)
 
     def _call_time(self, call: str) -> float:
-        return self._step_start_s if call == "fmi2DoStep" else self.time_s
+        return self._step_start_s if call == self._step_call else self.time_s
 
     def _log_tail(self) -> list[str]:
         """The FMU's last log lines, then the last lines the worker printed (e.g. faulthandler's report of a

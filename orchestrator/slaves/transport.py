@@ -8,7 +8,7 @@ library only. Three things cross between the two processes:
   when it changes a port's values), the FMU's log tail (``SharedLog``, written as the FMU logs so that it
   survives a crash), a string area, and the value arrays of every numeric port at offsets the master chose. The
   master's and the worker's ``Port.values`` are the same memory: the worker's fmi2Get* writes where the master
-  reads, the master writes inputs where the worker's fmi2Set* reads.
+  reads, the master writes inputs where the worker's fmi2Set* reads (fmi3Get*/fmi3Set* for an FMI 3.0 FMU).
 - **Wake-ups and replies** are bytes on two pipes (master → worker commands, worker → master replies): a step
   is one byte each way (``STEP``, then ``OK`` or ``ENDED``). Pipes were measured against eventfd, a socket pair
   and a futex (docs/benchmarks.md): a round trip costs about 5 µs like eventfd, a pipe's end of file tells
@@ -44,12 +44,21 @@ OVERFLOW_ENDED = b"e"
 RESULT = b"R"  # u32 length + pickle of the call's result
 FAILED = b"!"  # u32 length + pickle (fmu, call, time_s, status, log tail): an FmuError in the worker
 
-# the FMI calls a slow call makes, for errors
+# the FMI calls a slow call makes, for errors, by FMI version ("step": STEP's, "get": GET's and REFRESH's,
+# followed by the port's FMI type)
 CALL_NAMES = {"instantiate": "fmi2Instantiate", "initialize": "fmi2SetupExperiment … fmi2ExitInitializationMode",
               "port": "fmi2Instantiate (port set-up)", "set_values": "fmi2Set*", "get_values": "fmi2Get*",
               "terminate": "fmi2Terminate", "close": "fmi2FreeInstance", "save_state": "fmi2GetFMUstate",
               "restore_state": "fmi2SetFMUstate", "release_state": "fmi2FreeFMUstate",
-              "serialize_state": "fmi2SerializeFMUstate", "deserialize_state": "fmi2DeSerializeFMUstate"}
+              "serialize_state": "fmi2SerializeFMUstate", "deserialize_state": "fmi2DeSerializeFMUstate",
+              "step": "fmi2DoStep", "get": "fmi2Get"}
+FMI3_CALL_NAMES = {"instantiate": "fmi3InstantiateCoSimulation",
+                   "initialize": "fmi3EnterInitializationMode … fmi3ExitInitializationMode",
+                   "port": "fmi3InstantiateCoSimulation (port set-up)", "set_values": "fmi3Set*",
+                   "get_values": "fmi3Get*", "terminate": "fmi3Terminate", "close": "fmi3FreeInstance",
+                   "save_state": "fmi3GetFMUState", "restore_state": "fmi3SetFMUState",
+                   "release_state": "fmi3FreeFMUState", "serialize_state": "fmi3SerializeFMUState",
+                   "deserialize_state": "fmi3DeserializeFMUState", "step": "fmi3DoStep", "get": "fmi3Get"}
 
 _LENGTH = struct.Struct("<I")
 _INDEX = struct.Struct("<H")

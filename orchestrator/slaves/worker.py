@@ -1,8 +1,9 @@
 """The worker process of an isolated FMU: ``python -m orchestrator.slaves.worker CMD_FD REPLY_FD SHM_FD PID``.
 
 Started and owned by the master's ``IsolatedSlave`` (orchestrator/slaves/isolated.py), it hosts one FMU with
-``FmuSlave`` (so FMI statuses become ``FmuError`` exactly as in the master, and the FMU's log is captured the same
-way) and serves the master's calls over the channel of orchestrator/slaves/transport.py until the master closes
+the slave the master would host it with, ``FmuSlave`` for FMI 2.0 or ``Fmu3Slave`` for FMI 3.0
+(``fmu_slave_class``: so FMI statuses become ``FmuError`` exactly as in the master, and the FMU's log is captured
+the same way) and serves the master's calls over the channel of orchestrator/slaves/transport.py until the master closes
 it or goes away.
 
 It may run in another Python interpreter than the master (``[fmus.NAME] python``): it needs fmpy, the FMU's
@@ -48,6 +49,7 @@ class _Worker:
         self.every_step_strings: list = []
         self.string_count = 0
         self.states: dict[int, object] = {}  # saved FMU states, by the number the master knows them by
+        self.calls = transport.CALL_NAMES  # the FMI calls of the FMU's version, for errors
 
     # ------------------------------------------------------------------ the loop
     def serve(self) -> None:
@@ -95,7 +97,8 @@ class _Worker:
                 name = self.slave.name if self.slave is not None else "?"
                 time_s = self.slave.time_s if self.slave is not None else 0.0
                 log = list(self.slave.log) if self.slave is not None else []
-                call = t.CALL_NAMES.get(method) or {t.STEP: "fmi2DoStep", t.GET: "fmi2Get*"}.get(op, "fmi2Get*")
+                calls = self.calls
+                call = calls.get(method) or (calls["step"] if op == t.STEP else f"{calls['get']}*")
                 self.reply(t.frame(t.FAILED, (name, call, time_s, "Error",
                                               [*log, f"[worker] {type(exc).__name__}: {exc}"])))
 
@@ -147,22 +150,26 @@ class _Worker:
     def call_instantiate(self, instance, unzip_root: str) -> dict:
         from pathlib import Path
 
-        from .fmu import LOG_TAIL_LINES, FmuSlave
+        from . import fmu_slave_class
+        from .fmu import LOG_TAIL_LINES
 
+        if instance.model.is_fmi3:
+            self.calls = self.t.FMI3_CALL_NAMES
         log = self.t.SharedLog(self.memory, LOG_TAIL_LINES)
-        self.slave = FmuSlave(instance, Path(unzip_root), log=log)
+        self.slave = fmu_slave_class(instance.model)(instance, Path(unzip_root), log=log)
         self.slave.instantiate()
         return self.t.python_identity()
 
     def call_initialize(self, parameters, start_s: float, stop_s: float | None) -> None:
         self.slave.initialize(parameters, start_s, stop_s)
 
-    def call_port(self, index: int, kind: str, names: tuple[str, ...], offset: int, every_step: bool) -> None:
-        from .base import C_TYPES, Port
+    def call_port(self, index: int, fmi_type: str, names: tuple[str, ...], offset: int, every_step: bool) -> None:
+        from .base import Port
 
-        port = Port(kind, [self.slave.variables[name] for name in names])
+        c_types = self.slave.c_types
+        port = Port(fmi_type, [self.slave.variables[name] for name in names], c_types)
         if offset >= 0:
-            port.values = self.memory.array(C_TYPES[port.kind], port.count, offset)
+            port.values = self.memory.array(c_types[port.fmi_type], port.count, offset)
         self.slave.bind(port)
         assert index == len(self.ports)
         self.ports.append(port)
