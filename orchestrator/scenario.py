@@ -574,13 +574,6 @@ class _Checker:
         cannot_stop = "an FMU in the master's process cannot be stopped"
         inline = []
         for name, instance in fmus.items():
-            if instance.model.fmi_version.startswith("3."):
-                for key, value in (("isolation", instance.isolation == "process"), ("python", instance.python),
-                                   ("step_timeout", instance.step_timeout_s is not None)):
-                    if value:
-                        self.problem(f"fmus.{name}.{key}", "FMI 3.0 FMUs run in the master's process in this "
-                                     "version (worker processes host FMI 2.0 FMUs)")
-                continue
             if effective_isolation(instance, run_isolation) != "none":
                 continue
             if instance.python:

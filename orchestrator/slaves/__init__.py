@@ -33,9 +33,9 @@ def make_slave(instance: FmuInstance, simulation: Simulation,
                should_stop: Callable[[], bool] | None = None) -> Slave:
     """The slave hosting ``instance``: in a worker process (``isolation = "process"``, with its ``python`` and
     ``step_timeout``) or in this one (``"none"``). ``should_stop`` is polled while waiting for a worker (the
-    master's Ctrl-C/SIGTERM flag): when it turns true the wait raises ``KeyboardInterrupt``. FMI 3.0 FMUs are
-    hosted in this process (the worker hosts FMI 2.0 ones; validation refuses isolation asked of an FMI 3.0 FMU)."""
-    if effective_isolation(instance, simulation.isolation) == "none" or instance.model.fmi_version.startswith("3."):
+    master's Ctrl-C/SIGTERM flag): when it turns true the wait raises ``KeyboardInterrupt``. The same for FMI 2.0
+    and FMI 3.0 FMUs (a worker hosts either with the slave this process would: ``fmu_slave_class``)."""
+    if effective_isolation(instance, simulation.isolation) == "none":
         return in_process_slave(instance)
     timeout_s = instance.step_timeout_s if instance.step_timeout_s is not None else simulation.step_timeout_s
     return IsolatedSlave(instance, python=instance.python, step_timeout_s=timeout_s, should_stop=should_stop)

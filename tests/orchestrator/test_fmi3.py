@@ -8,12 +8,13 @@ forms of tests/mock_systems.py), so Jacobi and Gauss–Seidel give their discret
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import struct
 
 import pytest
-from helpers import read_log_messages
+from helpers import read_log_messages, run_cli
 from mcap.reader import make_reader
 from mock_systems import jacobi_closed_form, seidel_closed_form
 
@@ -22,7 +23,7 @@ from orchestrator.execution import run_scenario
 from orchestrator.replay.drive import drive
 from orchestrator.replay.reader import open_log
 from orchestrator.scenario import FmuInstance, load_scenario, read_fmu_model
-from orchestrator.slaves import Fmu3Slave, FmuSlave, fmu_slave_class
+from orchestrator.slaves import Fmu3Slave, FmuSlave, IsolatedSlave, fmu_slave_class
 
 
 @pytest.fixture
@@ -136,11 +137,14 @@ def test_validation_checks_fmi3_types_and_widths(scenario, native_fmu3):
     assert "'a.big_steps' is UInt64, 'c.offset' is Int16: not every value of the output fits the input" in message
 
 
-def test_fmi3_state_rollback_and_serialization_are_bit_identical(native_fmu3):
+@pytest.mark.parametrize("hosting", [Fmu3Slave, IsolatedSlave], ids=["in-process", "isolated"])
+def test_fmi3_state_rollback_and_serialization_are_bit_identical(native_fmu3, hosting):
+    """Save, step on, restore, step again: the same values to the bit; a serialized state restored in another
+    instance steps on the same. Isolated, the states live in the worker (its Fmu3Slave's)."""
     model = read_fmu_model(native_fmu3)
 
     def started(name):
-        slave = Fmu3Slave(FmuInstance(name, str(native_fmu3), model, 1, {}))
+        slave = hosting(FmuInstance(name, str(native_fmu3), model, 1, {}))
         slave.instantiate()
         slave.initialize({"a_per_s": -0.5, "b_per_s": 2.0, "x0": 1.0}, 0.0, None)
         return slave
@@ -196,3 +200,32 @@ def test_replay_drive_reproduces_an_fmi3_fmu_exactly(scenario, tmp_path):
     assert result.ok and result.exact and result.steps == 20 and result.records == 21
     assert {d.signal for d in result.deviations} >= {"a.y", "a.y32", "a.big_steps", "a.label", "a.negative"}
     assert all(d.max_abs == 0.0 and d.compared == 21 for d in result.deviations)
+
+
+def test_a_sweep_with_an_fmi3_fmu_gives_each_case_the_numbers_of_its_single_run(scenario, tmp_path):
+    """A sweep on a real Dask cluster (each case in a process of its own, its FMUs in their workers): every
+    output of every case equals, to the bit, that of the same case run alone."""
+    from distributed import LocalCluster
+
+    from orchestrator.sweep.results import cell
+
+    path = scenario(stop=1.0, step=0.05)
+    outputs = ["a.y", "a.y32", "a.big_steps", "a.label", "a.negative", "b.y"]
+    path.write_text(path.read_text() + f'\n[sweep]\nname = "fmi3"\noutputs = {json.dumps(outputs)}\n')
+    cases = {"slow": {"a.a_per_s": -0.5, "b.b_per_s": -1.0}, "fast": {"a.a_per_s": -3.0, "b.b_per_s": -2.0},
+             "flat": {"a.a_per_s": 0.0, "b.b_per_s": -0.25}}
+    table = tmp_path / "cases.csv"
+    table.write_text("case,a.a_per_s,b.b_per_s\n" + "".join(f"{name},{v['a.a_per_s']},{v['b.b_per_s']}\n"
+                                                           for name, v in cases.items()))
+    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+        done = run_cli("sweep", path, "--cases", table, "--scheduler", cluster.scheduler_address,
+                       "-o", tmp_path / "out", "-q", timeout_s=120)
+    assert done.returncode == 0, done.stderr
+    with open(tmp_path / "out" / "results.csv", newline="") as handle:
+        rows = {row["case"]: row for row in csv.DictReader(handle)}
+    assert sorted(rows) == sorted(cases)
+    for name, overrides in cases.items():
+        single = run_scenario(load_scenario(path, overrides), record=False)
+        assert rows[name]["status"] == "completed"
+        assert {o: rows[name][o] for o in outputs} == {o: cell(single.outputs[o]) for o in outputs}, name
+    assert len({rows[name]["a.y"] for name in cases}) == 3  # the cases differ

@@ -11,7 +11,9 @@ t = 0.5 s strikes in the step from 0.4 s, so the log holds t = 0, 0.1, …, 0.4 
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -405,6 +407,170 @@ def test_an_isolated_slave_error_leaves_it_closable(oscillator):
     slave.shutdown()
     slave.close()  # idempotent
     _wait_until(lambda: _gone(pid), timeout_s=10)
+
+
+# ----------------------------------------------------------------------------------------------- FMI 3.0
+
+
+def _fmi3_oscillator(oscillator, native_fmu3, **kwargs) -> Path:
+    """The oscillator with the native FMI 3.0 FMU (tests/fixtures/native_linear3) as x1 (``a``) beside the FMI 2.0
+    linear FMU (``b``); an event sets a's Int16 input at t = 0.5 s (its String output then changes)."""
+    path = oscillator(fmu_a=native_fmu3, extra_a='prefix = "tick"', **kwargs)
+    path.write_text(path.read_text() + '\n[[events]]\nat = 0.5\nset = { "a.offset" = 1000 }\n')
+    return path
+
+
+def test_fmi3_fmus_are_isolated_like_fmi2_ones(oscillator, native_fmu3):
+    """The default hosting, the isolation keys and their checks are those of an FMI 2.0 FMU."""
+    from orchestrator.slaves import Fmu3Slave, make_slave
+
+    path = _fmi3_oscillator(oscillator, native_fmu3, stop=1.0, step=0.1)
+    scenario = load_scenario(path)
+    assert scenario.fmus["a"].model.fmi_version == "3.0" and scenario.fmus["a"].isolation is None
+    inline = load_scenario(path, {"simulation.isolation": "none"})
+    for loaded, hosting in ((scenario, IsolatedSlave), (inline, Fmu3Slave)):
+        slave = make_slave(loaded.fmus["a"], loaded.simulation)
+        try:
+            assert type(slave) is hosting
+        finally:
+            slave.close()
+    text = path.read_text()
+    path.write_text(text.replace("[fmus.a]\n", '[fmus.a]\nisolation = "process"\nstep_timeout = 5\n'))
+    assert load_scenario(path, {"simulation.isolation": "none"}).fmus["a"].step_timeout_s == 5.0
+    path.write_text(text.replace("[fmus.a]\n", '[fmus.a]\nisolation = "none"\nstep_timeout = 5\n'))
+    with pytest.raises(ScenarioError, match=r"fmus.a.step_timeout: needs isolation = \"process\""):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel", "step-control"])
+def test_isolated_fmi3_fmus_give_the_inline_numbers_bit_for_bit(oscillator, native_fmu3, tmp_path, algorithm):
+    """Every recorded value (Float32, UInt64, Int8, Boolean and String outputs among them) and the outputs, for
+    Jacobi, Gauss–Seidel and adaptive steps (which save and restore both FMUs' states in their workers)."""
+    path = _fmi3_oscillator(oscillator, native_fmu3, stop=1.2, step=0.01,
+                            algorithm="gauss-seidel" if algorithm == "gauss-seidel" else "jacobi")
+    if algorithm == "step-control":
+        path.write_text(path.read_text().replace("[fmus.a]\n", "[simulation.step_control]\ntolerance = 1e-5\n\n"
+                                                 "[fmus.a]\n", 1))
+    runs = {}
+    for isolation in ISOLATIONS:
+        summary = run_scenario(load_scenario(path, {"simulation.isolation": isolation}),
+                               log_path=tmp_path / f"{isolation}.mcap")
+        assert summary.status == "completed"
+        runs[isolation] = (summary.outputs, [m for t, _, m in read_log_messages(summary.log_path) if t != "/events"])
+    assert runs["process"] == runs["none"]
+    outputs, messages = runs["process"]
+    assert outputs["a.label"] == f"tick {outputs['a.steps'] + 1000}" and outputs["a.big_steps"] > 2**32
+    if algorithm == "step-control":
+        assert len(messages) != 2 * 121  # the step size changed (a fixed 0.01 s would give 121 per FMU)
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_an_isolated_fmi3_build_gives_the_inline_numbers_bit_for_bit(tmp_path, linear_fmu, algorithm):
+    """tps@fmi3 (pythonfmu3) coupled both ways to the FMI 2.0 linear FMU: an entry-like altitude and speed from
+    the linear FMU's decaying state, its heat flux back into the linear FMU's input. In subprocesses (a built
+    physics FMU never loads in pytest); every recorded value compared."""
+    path = tmp_path / "tps3.toml"
+    path.write_text(f"""\
+[simulation]
+name = "tps3"
+stop = 3.0
+step = 0.05
+algorithm = "{algorithm}"
+
+[fmus.tps]
+fmu = "tps@fmi3"
+
+[fmus.lin]
+fmu = "{linear_fmu}"
+parameters = {{ a_per_s = -0.5, b_per_s = 1.0, x0 = 1.0 }}
+
+[[connections]]
+from = "lin.y"
+to = "tps.altitude_km"
+factor = 60.0
+offset = 40.0
+
+[[connections]]
+from = "lin.y"
+to = "tps.speed_m_per_s"
+factor = 7000.0
+
+[[connections]]
+from = "tps.heat_flux_W_per_m2"
+to = "lin.u"
+factor = 1e-7
+
+[record]
+signals = ["*"]
+""")
+    runs = {}
+    for isolation in ISOLATIONS:
+        log, summary_file = tmp_path / f"{isolation}.mcap", tmp_path / f"{isolation}.json"
+        done = run_cli("run", path, "--log", log, "-q", "--summary-json", summary_file,
+                       "--set", f"simulation.isolation={isolation}", timeout_s=120)
+        assert done.returncode == 0, done.stderr
+        summary = json.loads(summary_file.read_text())
+        assert summary["fmus"]["tps"]["path"].endswith("fmi3/tps.fmu")
+        runs[isolation] = (summary["outputs"], [m for t, _, m in read_log_messages(log) if t != "/events"])
+    assert runs["process"] == runs["none"]
+    assert runs["process"][0]["tps.peak_heat_flux_W_per_m2"] > 0 and runs["process"][0]["lin.y"] != math.exp(-1.5)
+
+
+def _worker_with(library: str, workers: list[int]) -> int:
+    """The worker process that has ``library`` mapped (the one hosting that FMU)."""
+    return next(pid for pid in workers if library in Path(f"/proc/{pid}/maps").read_text())
+
+
+def test_an_isolated_fmi3_fmu_whose_worker_is_killed_is_a_named_error_and_the_log_is_finished(oscillator, native_fmu3,
+                                                                                            tmp_path):
+    path = _fmi3_oscillator(oscillator, native_fmu3, stop=1e6, step=0.1)
+    log = tmp_path / "killed.mcap"
+    process = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(path), "--log", str(log), "-q"],
+                               cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_until(lambda: len(_children(process.pid)) == 2)
+    time.sleep(1.0)
+    os.kill(_worker_with("sc_native_linear3", _children(process.pid)), signal.SIGKILL)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 1, err
+    # the call it was in: the step, or reading a's Int16 input for the log after it (not an every-step port)
+    assert re.search(r"FMU 'a' failed in fmi3(DoStep|GetInt16) at simulated time t = [0-9.e+]+ s: its worker "
+                     r"process was killed by SIGKILL \(Killed\), from outside or by the kernel when memory ran out",
+                     err), err
+    assert "Traceback" not in err
+    messages = _finished_log(log)
+    steps = [next(m for t, _, m in reversed(messages) if t == topic)["steps"] for topic in ("/a", "/b")]
+    assert steps[0] == steps[1] > 0 and len(_times(messages, "/a")) == steps[0] + 1
+
+
+def test_an_isolated_fmi3_slave_names_the_fmi3_calls_when_its_worker_dies(native_fmu3, tmp_path):
+    """A worker killed between steps: the next step is an FmuProcessError naming fmi3DoStep, its time and how the
+    process ended; an FMU error reads the same isolated as in the master."""
+    scenario = load_scenario(_native_alone(native_fmu3, tmp_path))
+    slave = IsolatedSlave(scenario.fmus["n"])
+    try:
+        slave.instantiate()
+        slave.initialize({}, 0.0, None)
+        assert slave.do_step(0.0, 0.1) and slave.get_values(["steps", "big_steps"]) == {"steps": 1,
+                                                                                        "big_steps": 2**40 + 1}
+        pid = slave.worker["pid"]
+        os.kill(pid, signal.SIGKILL)
+        _wait_until(lambda: _gone(pid), timeout_s=10)
+        with pytest.raises(FmuProcessError) as caught:
+            slave.do_step(0.1, 0.1)
+    finally:
+        slave.shutdown()
+    error = caught.value
+    assert (error.fmu, error.call, error.time_s) == ("n", "fmi3DoStep", 0.1)
+    assert "its worker process was killed by SIGKILL" in str(error)
+    errors = {}
+    for isolation in ISOLATIONS:
+        path = _native_alone(native_fmu3, tmp_path)
+        path.write_text(path.read_text() + "[fmus.n.parameters]\nfail_error_at_s = 0.5\n")
+        with pytest.raises(RunFailed) as failed:
+            run_scenario(load_scenario(path, {"simulation.isolation": isolation}), record=False)
+        errors[isolation] = failed.value.error
+    assert str(errors["process"]) == str(errors["none"]) and errors["process"].call == "fmi3DoStep"
+    assert not isinstance(errors["process"], FmuProcessError)
 
 
 # ----------------------------------------------------------------------------------------------- sweeps
