@@ -44,7 +44,7 @@ from .outcome import RunOutcome, RunSummary, Status
 from .recorder import McapRecorder
 from .scenario import NS_PER_S, FmuInstance, Scenario, error_signals
 from .slaves import Slave, make_slave
-from .stepcontrol import AdaptiveStepper
+from .stepcontrol import SAVE_EVERY, AdaptiveStepper
 
 SlaveFactory = Callable[[FmuInstance], Slave]
 
@@ -200,7 +200,8 @@ class Execution:
             log = (lambda t_ns, text: recorder.log(t_ns, text, level="debug")) if recorder is not None else None
             self.stepper = AdaptiveStepper(self.algorithm, self.slaves, links, sim.step_ns, sim.step_control,
                                            log if sim.step_control and sim.step_control.log_rejected else None,
-                                           [held_output(links, signal) for signal in error_signals(scenario)])
+                                           [held_output(links, signal) for signal in error_signals(scenario)],
+                                           save_every=1 if scenario.events or scenario.triggered else SAVE_EVERY)
             resources.callback(self.stepper.close)
         if sim.stop_when is not None:
             self.stop_condition = StopCondition(sim.stop_when, links)

@@ -24,7 +24,12 @@ the exponent of a change that grows as h: next step h·min(2, max(0.2, 0.9/e)). 
 moves between two communication points — what an FMU that samples its inputs at the communication points (a
 heating history, a peak) needs — where step doubling sees nothing: outputs that are algebraic in fresh inputs
 are the same after one step or two. It measures the ``signals`` of the scenario (the connected outputs when
-none are named) and costs one step per accepted step instead of three.
+none are named) and costs one step per accepted step instead of three. It saves the states every
+``save_every``-th step only (not before every step): to go back to the start of a later step, the saved
+states are restored and the accepted steps since are taken again — the same steps from the same states, so
+the same numbers, at the cost of re-stepping on a rejection (rare) instead of saving at every step (each
+save pickles every FMU's whole state). A run with events saves at every step: an event's values, set
+between two steps, are not re-applied by re-stepping.
 
 **Events** (``stop_when``): when the flag is true at the end of an accepted step [t, t + h] but was false at t,
 the step is rolled back and the first time the flag is true is bracketed by bisection (each trial from the
@@ -42,6 +47,7 @@ from .scenario import StepControl
 from .slaves import Slave
 
 GROWTH_MAX, SHRINK_MIN, SAFETY = 2.0, 0.2, 0.9
+SAVE_EVERY = 8  # bounded difference: save the states every 8th step (docs/benchmarks.md, "Step control")
 
 
 class Rollback:
@@ -85,7 +91,7 @@ class AdaptiveStepper:
 
     def __init__(self, algorithm: Algorithm, slaves: Mapping[str, Slave], links: Mapping[str, SlaveLinks],
                  step_ns: int, control: StepControl | None, log_rejected: Callable[[int, str], None] | None = None,
-                 extra_signals: Sequence[tuple[object, int]] = ()):
+                 extra_signals: Sequence[tuple[object, int]] = (), save_every: int = 1):
         self.algorithm = algorithm
         self.rollback = Rollback(slaves, algorithm)
         self.bounded = control is not None and control.error_test == "bounded-difference"
@@ -96,6 +102,11 @@ class AdaptiveStepper:
         self.h_ns = self.reference_ns = step_ns
         self.rejected = 0
         self.log_rejected = log_rejected
+        # States are saved at the start of every save_every-th accepted step; going back to the start of a later
+        # one restores them and takes the accepted steps since again (``_back``: deterministic, so the same
+        # numbers). Step doubling goes back at every step: it saves at every step.
+        self.save_every = save_every if self.bounded else 1
+        self.since_save: list[tuple[int, int]] | None = None  # accepted steps (start, end) [ns] since the save
 
     def _step(self, t_ns: int, h_ns: int) -> bool:
         return self.algorithm.step_by(t_ns / 1e9, h_ns / 1e9)
@@ -108,7 +119,7 @@ class AdaptiveStepper:
         Returns (alive, the weighed error estimate e)."""
         alive = self._step(t_ns, h_ns)
         coarse = self._values()
-        self.rollback.restore()
+        self._back()
         half = h_ns // 2
         alive = self._step(t_ns, half) and alive
         alive = self._step(t_ns + half, h_ns - half) and alive
@@ -134,10 +145,14 @@ class AdaptiveStepper:
     def advance(self, t_ns: int, limit_ns: int | None) -> tuple[bool, int]:
         """One accepted step from t (not beyond ``limit_ns``); returns (alive, its end t + h [ns]).
 
-        The slaves' states at t are saved first (``locate`` may return there)."""
-        self.rollback.save()
+        The system can go back to t (``_back``: a rejected step, ``locate``)."""
+        since = self.since_save
+        if since is None or len(since) >= self.save_every:
+            self.rollback.save()
+            self.since_save = []
         if self.control is None:
             h_ns = self.h_ns if limit_ns is None else min(self.h_ns, limit_ns - t_ns)
+            self.since_save.append((t_ns, t_ns + h_ns))
             return self._step(t_ns, h_ns), t_ns + h_ns
         control = self.control
         while True:
@@ -148,28 +163,37 @@ class AdaptiveStepper:
             if error <= 1.0 or h_ns <= control.min_step_ns or not alive:
                 if h_ns == proposed:  # a whole step (not one cut short by the limit): its error sets the next
                     self.h_ns = round(h_ns * min(GROWTH_MAX, max(SHRINK_MIN, factor)))
+                self.since_save.append((t_ns, t_ns + h_ns))
                 return alive, t_ns + h_ns
             self.rejected += 1
             if self.log_rejected is not None:
                 self.log_rejected(t_ns, f"step of {h_ns / 1e9:.9g} s from t = {t_ns / 1e9:.10g} s rejected "
                                         f"(error estimate {error:.3g} × tolerance)")
-            self.rollback.restore()
+            self._back()
             self.h_ns = max(control.min_step_ns, round(h_ns * max(SHRINK_MIN, min(SAFETY, factor))))
 
     def locate(self, t_ns: int, end_ns: int, flag: Callable[[], bool], tolerance_ns: int) -> tuple[bool, int]:
         """The flag was false at ``t_ns`` and is true at ``end_ns``: bisect from the saved state at t for the
         first time it is true, to ``tolerance_ns``; leaves the system there. Returns (alive, that time)."""
+        self.since_save.pop()  # the step [t, end] is taken again, shorter
         low, high = t_ns, end_ns
         while high - low > tolerance_ns:
             middle = (low + high) // 2
-            self.rollback.restore()
+            self._back()
             self._to(t_ns, middle)
             if flag():
                 high = middle
             else:
                 low = middle
-        self.rollback.restore()
+        self._back()
+        self.since_save.append((t_ns, high))
         return self._to(t_ns, high), high
+
+    def _back(self) -> None:
+        """The system back at the start of the current step: the saved states, then the accepted steps since."""
+        self.rollback.restore()
+        for start_ns, end_ns in self.since_save:
+            self._to(start_ns, end_ns)
 
     def _to(self, t_ns: int, end_ns: int) -> bool:
         """From t to ``end_ns`` the way an accepted step of that size is taken (two halves with step control)."""

@@ -313,3 +313,28 @@ def test_step_control_keys_can_be_set_from_the_command_line(oscillator):
     with pytest.raises(ScenarioError) as caught:
         load_scenario(path, {"simulation.step.tolerance": 1e-3})
     assert [(p.file, p.key) for p in caught.value.problems] == [("(command line)", "--set simulation.step.tolerance")]
+
+
+def test_bounded_difference_locates_a_known_crossing_after_steps_taken_since_the_last_save():
+    """Bounded difference saves the states every SAVE_EVERY-th step only: going back to the start of a later
+    step re-takes the steps since the save. The flag rises at t = 5.123456789 s, in the pulse, many steps after
+    the first save; it is located to 1 µs, and the run's values are those of the same run saving at every step."""
+    from orchestrator import execution
+
+    crossing_ns = 5_123_456_789
+    results = []
+    for save_every in (execution.SAVE_EVERY, 1):
+        slaves = {**pulse_system(), "flag": flag_at(crossing_ns / NS)}
+        scenario = scenario_of(slaves, PULSE_LINK, step_s=0.1, stop_s=None, stop_when=SignalRef("flag", "up"))
+        control = StepControl(0.02, 1.0, 1_000_000, 2 * NS, signals=("s.y",), error_test="bounded-difference")
+        scenario = replace(scenario, simulation=replace(scenario.simulation, step_control=control,
+                                                        event_tolerance_ns=1_000))
+        original, execution.SAVE_EVERY = execution.SAVE_EVERY, save_every
+        try:
+            summary = run(scenario, slaves)
+        finally:
+            execution.SAVE_EVERY = original
+        end_ns = round(summary.sim_end_s * NS)
+        assert summary.status == Status.STOPPED and crossing_ns <= end_ns <= crossing_ns + 1_000, end_ns
+        results.append((summary.steps, summary.steps_rejected, summary.sim_end_s, summary.outputs))
+    assert results[0][0] > 2 * execution.SAVE_EVERY and results[0] == results[1]
