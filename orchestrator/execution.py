@@ -216,7 +216,10 @@ class Execution:
                 raise CheckpointError("checkpoints are written into the run's log: --checkpoint-every needs one")
             self.observers.append(CheckpointWriter(recorder, self.capture, sim.start_ns, self.checkpoint_every_ns))
         if self.resume is not None:
-            self.restore(self.resume)
+            try:
+                self.restore(self.resume)
+            except (FmuError, LookupError, TypeError, ValueError) as error:  # e.g. a state the FMU cannot read
+                raise CheckpointError(f"the FMUs cannot take the checkpoint's state back: {error}") from error
         log = (lambda t_ns, text: recorder.log(t_ns, text, name="events")) if recorder is not None else None
         if scenario.events:
             self.manipulators.append(ScheduledEvents(scenario.events, self.slaves, log))
