@@ -107,6 +107,9 @@ class CaseOutcome:
     child_time_s: float = 0.0  # in the case process, from its start to its report [s]
     pid: int | None = None
     exit_code: int | None = None  # of a case process that died
+    resumed_from_s: float | None = None  # --checkpoint-every: the simulated time its run continued from
+    resumed_from_log: str = ""  # ... and the log whose checkpoint it was
+    note: str = ""  # e.g. why a checkpoint could not be used (the case restarted)
 
     @classmethod
     def of_summary(cls, summary: RunSummary, **extra: Any) -> CaseOutcome:

@@ -13,7 +13,7 @@ from ..outcome import Status
 from ..resolver import BuildingResolver
 from ..scenario import parse_override
 from ..sweep.engine import DaskRunner, LocalRunner, Runner, SweepPlan, SweepReport, run_sweep
-from ..sweep.plan import make_plan
+from ..sweep.plan import checkpoint_interval, make_plan
 
 
 def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
@@ -49,6 +49,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="the results table (default: DIR/results.csv)")
     sweep.add_argument("--no-record", action="store_true", help="write no MCAP logs (records and table only)")
     sweep.add_argument("--dry-run", action="store_true", help="validate and list the cases, run nothing")
+    sweep.add_argument("--checkpoint-every", type=_seconds, default=None, metavar="SECONDS",
+                       help="every case stores a checkpoint in its log every SECONDS of simulated time; on resume "
+                            "(the same command) a case that did not finish continues from its last checkpoint "
+                            "into <case>.resumed-<n>.mcap instead of restarting (needs FMUs that can serialize "
+                            "their state)")
     add_engine_arguments(sweep)
     sweep.set_defaults(handler=sweep_command)
 
@@ -68,18 +73,18 @@ def make_runner(args: argparse.Namespace) -> Runner:
     return DaskRunner(args.scheduler) if args.scheduler else LocalRunner(args.workers)
 
 
-def execute(plan: SweepPlan, args: argparse.Namespace) -> SweepReport:
+def execute(plan: SweepPlan, args: argparse.Namespace, checkpoint_every_ns: int | None = None) -> SweepReport:
     """Run a plan with the engine options of ``args``; SIGTERM is handled like Ctrl-C."""
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     return run_sweep(plan, make_runner(args), force=args.force, progress=not args.quiet,
-                     case_timeout_s=args.case_timeout)
+                     case_timeout_s=args.case_timeout, checkpoint_every_ns=checkpoint_every_ns)
 
 
 def print_report(report: SweepReport, stream=sys.stdout) -> None:
     failed = report.failures
     print(f"sweep {report.name}: {len(report.results)} case(s): {report.ok} ok, {len(failed)} failed, "
-          f"{report.skipped} already done, {report.ran} run in {report.wall_time_s:.1f} s ({report.runner})",
-          file=stream)
+          f"{report.skipped} already done, {report.ran} run in {report.wall_time_s:.1f} s ({report.runner})"
+          + (f"; {report.resumed} resumed from a checkpoint" if report.resumed else ""), file=stream)
     for case, how in report.retried:
         print(f"  {case}: {how}; retried once", file=stream)
     for r in failed[:20]:
@@ -101,13 +106,14 @@ def sweep_command(args: argparse.Namespace) -> int:
     plan = make_plan(args.scenario, cases_file=args.cases, grid=args.grid, random_count=args.random, seed=args.seed,
                      overrides=overrides, output_dir=args.output_dir, results_path=args.results,
                      record=not args.no_record, resolve=BuildingResolver())
+    every_ns = checkpoint_interval(plan, args.checkpoint_every) if args.checkpoint_every is not None else None
     if args.dry_run:
         print(f"sweep {plan.spec.name}: {len(plan.cases)} valid case(s); logs in {plan.output_dir}")
         for validated in plan.cases:
             values = ", ".join(f"{k}={v!r}" for k, v in validated.case.overrides.items())
             print(f"  {validated.case.id}: {values}")
         return 0
-    report = execute(plan, args)
+    report = execute(plan, args, every_ns)
     print_report(report)
     if report.interrupted:
         print(resume_hint(report), file=sys.stderr)

@@ -55,6 +55,8 @@ class CaseTask:
     log_path: str | None
     attempt: int = 1
     timeout_s: float | None = None  # wall time the case may take (--case-timeout); None: no limit
+    checkpoint_every_ns: int | None = None  # --checkpoint-every: checkpoints in the log that often
+    resume: bool = False  # continue from the last usable checkpoint in the case's logs (with checkpoint_every_ns)
 
 
 def context() -> multiprocessing.context.BaseContext:
@@ -79,15 +81,19 @@ def _interrupt_once(signum, frame):  # noqa: ARG001 (signal handler signature)
 
 def run_case(task: CaseTask) -> CaseOutcome:
     """Run one case in this process; returns its outcome (never raises)."""
-    from ..errors import FmuProcessError, RunError
+    from ..errors import CheckpointError, FmuProcessError, RunError
     from ..execution import run_scenario
 
     started = time.perf_counter()
+    resumed = CaseOutcome(Status.PENDING)  # where a checkpointed run continued from, and its note
     try:
         if task.log_path:
             Path(task.log_path).parent.mkdir(parents=True, exist_ok=True)
-        outcome = CaseOutcome.of_summary(run_scenario(task.scenario, log_path=task.log_path,
-                                                      record=task.log_path is not None))
+        if task.checkpoint_every_ns is None:
+            summary = run_scenario(task.scenario, log_path=task.log_path, record=task.log_path is not None)
+        else:
+            summary = run_checkpointed(task, resumed)
+        outcome = CaseOutcome.of_summary(summary)
     except RunError as exc:  # failed or interrupted: the summary says how far it got
         outcome = CaseOutcome.of_summary(exc.summary)
         outcome.message = str(exc) if exc.summary.status == Status.FAILED else exc.summary.message
@@ -95,6 +101,8 @@ def run_case(task: CaseTask) -> CaseOutcome:
         if isinstance(error, FmuProcessError) and not error.timed_out:
             # the FMU's worker process died: retried, as a case whose own process died
             outcome.status, outcome.exit_code = Status.DIED, error.exit_code
+    except CheckpointError as exc:  # checkpoints cannot be written (the sweep checks this before it starts)
+        outcome = CaseOutcome(Status.FAILED, str(exc), log_path=task.log_path or "")
     except KeyboardInterrupt:
         outcome = CaseOutcome(Status.INTERRUPTED, "interrupted before the run started", log_path=task.log_path or "")
     except BaseException as exc:  # noqa: BLE001 - a case's bug is its result, not the sweep's crash
@@ -103,7 +111,51 @@ def run_case(task: CaseTask) -> CaseOutcome:
                               log_path=task.log_path or "")
     outcome.pid = os.getpid()
     outcome.child_time_s = time.perf_counter() - started
+    outcome.resumed_from_s, outcome.resumed_from_log = resumed.resumed_from_s, resumed.resumed_from_log
+    outcome.note = resumed.note
     return outcome
+
+
+def run_checkpointed(task: CaseTask, resumed: CaseOutcome):
+    """Run a case with checkpoints (``--checkpoint-every``); with ``task.resume``, continue from the last
+    usable checkpoint of the case's logs (``<case>.mcap``, ``<case>.resumed-<n>.mcap``, newest first) into
+    ``<case>.resumed-<n+1>.mcap``. A log without a usable checkpoint (none yet, damaged, of another scenario,
+    or one the FMUs cannot restore) is passed over; with none usable the case restarts into ``<case>.mcap``
+    (its resumed logs, which continued the old one, are removed) and ``resumed.note`` says why. Sets
+    ``resumed.resumed_from_s``/``resumed_from_log`` when it resumed; returns the run's summary."""
+    from ..checkpoint import last_checkpoint, scenario_digest
+    from ..errors import CheckpointError
+    from ..execution import run_scenario
+    from ..scenario import NS_PER_S
+    from .results import log_chain, resumed_log
+
+    log = Path(task.log_path)
+    chain = log_chain(log) if task.resume else []
+    notes = []
+    digest = scenario_digest(task.scenario) if chain else ""
+    for _, path in reversed(chain):
+        try:
+            checkpoint = last_checkpoint(path)
+            if checkpoint.scenario_digest != digest:
+                raise CheckpointError(f"{path}: its checkpoint is of another scenario (file, --set or FMUs differ)")
+        except CheckpointError as exc:
+            notes.append(str(exc))
+            continue
+        target = resumed_log(log, chain[-1][0] + 1)
+        resumed.resumed_from_s, resumed.resumed_from_log = checkpoint.t_ns / NS_PER_S, str(path)
+        try:
+            return run_scenario(task.scenario, log_path=target, checkpoint_every_ns=task.checkpoint_every_ns,
+                                resume=checkpoint)
+        except CheckpointError as exc:  # the FMUs could not take the state back: nothing ran
+            notes.append(f"{path}: {exc}")
+            resumed.resumed_from_s, resumed.resumed_from_log = None, ""
+            target.unlink(missing_ok=True)
+    if notes:
+        resumed.note = f"restarted from the start: {'; '.join(notes)}"
+    for n, path in chain:
+        if n > 0:
+            path.unlink(missing_ok=True)
+    return run_scenario(task.scenario, log_path=log, checkpoint_every_ns=task.checkpoint_every_ns)
 
 
 def case_process_main(conn: Connection, task: CaseTask) -> None:

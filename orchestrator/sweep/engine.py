@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
-from ..errors import SweepError
+from ..errors import CheckpointError, SweepError
 from ..outcome import CaseOutcome, Status
 from .cases import ValidatedCase
 from .child import CaseTask, run_in_child
@@ -57,6 +57,7 @@ class SweepReport:
     results_path: Path
     ran: int = 0
     skipped: int = 0
+    resumed: int = 0  # cases that continued from a checkpoint (--checkpoint-every)
     retried: list[tuple[str, str]] = field(default_factory=list)  # (case, how its worker died)
     interrupted: bool = False
     wall_time_s: float = 0.0
@@ -216,17 +217,24 @@ def _finish(result: CaseResult, outcome: CaseOutcome, attempt: int) -> None:
     result.log_path = outcome.log_path
     result.attempts = 0 if result.status == Status.PENDING else attempt
     result.pid = outcome.pid
+    result.resumed_from_s, result.resumed_from_log = outcome.resumed_from_s, outcome.resumed_from_log
+    result.note = outcome.note
 
 
 def run_sweep(plan: SweepPlan, runner: Runner, *, force: bool = False, progress: bool = True,
-              case_timeout_s: float | None = None) -> SweepReport:
+              case_timeout_s: float | None = None, checkpoint_every_ns: int | None = None) -> SweepReport:
     """Run the plan's cases on ``runner`` (closed at the end); skip finished ones unless ``force``; a case
-    running longer than ``case_timeout_s`` is stopped and recorded ``timed out``.
+    running longer than ``case_timeout_s`` is stopped and recorded ``timed out``. With ``checkpoint_every_ns``
+    every case writes checkpoints into its log, and a case that did not finish before continues from its last
+    usable checkpoint (``child.run_checkpointed``; not with ``force``), as does a case retried after its worker
+    died.
 
     On Ctrl-C (KeyboardInterrupt) running cases are interrupted and waited for, the table is written, and the
     report says ``interrupted``; a second Ctrl-C kills the running cases.
     """
     started = time.perf_counter()
+    if checkpoint_every_ns is not None and not plan.record:
+        raise CheckpointError("--checkpoint-every writes into the cases' logs: it cannot go with --no-record")
     store = ResultStore(plan.output_dir)
     finished = {} if force else store.finished()
     report = SweepReport(plan.spec.name, [], plan.results_path, runner=runner.name)
@@ -243,7 +251,9 @@ def run_sweep(plan: SweepPlan, runner: Runner, *, force: bool = False, progress:
         else:
             result = CaseResult(case.id, digest, dict(case.overrides))
             log = str(store.log_path(case.id).resolve()) if plan.record else None
-            queue.append((result, CaseTask(case.id, validated.scenario, log, timeout_s=case_timeout_s)))
+            queue.append((result, CaseTask(case.id, validated.scenario, log, timeout_s=case_timeout_s,
+                                           checkpoint_every_ns=checkpoint_every_ns,
+                                           resume=checkpoint_every_ns is not None and not force)))
         report.results.append(result)
     plan.output_dir.mkdir(parents=True, exist_ok=True)
 
@@ -258,12 +268,16 @@ def run_sweep(plan: SweepPlan, runner: Runner, *, force: bool = False, progress:
             if retry and task.attempt < MAX_ATTEMPTS:
                 meter.note(f"case {task.case_id}: {outcome.message}; retrying it once")
                 report.retried.append((task.case_id, outcome.message))
-                again = replace(task, attempt=task.attempt + 1)
+                again = replace(task, attempt=task.attempt + 1, resume=task.checkpoint_every_ns is not None)
                 inflight[runner.submit(again)] = (result, again)
                 return
             outcome = replace(outcome, message=f"{outcome.message} on each of {task.attempt} attempt(s)")
             meter.note(f"case {task.case_id}: {outcome.message}")
         _finish(result, outcome, task.attempt)
+        if outcome.note:
+            meter.note(f"case {task.case_id}: {outcome.note}")
+        if outcome.resumed_from_s is not None:
+            report.resumed += 1
         if result.status != Status.PENDING:
             store.save(result)
             report.ran += 1
@@ -291,6 +305,6 @@ def run_sweep(plan: SweepPlan, runner: Runner, *, force: bool = False, progress:
     finally:
         meter.close()
         report.wall_time_s = time.perf_counter() - started
-        write_table(plan.results_path, report.results, plan.spec.outputs)
+        write_table(plan.results_path, report.results, plan.spec.outputs, checkpoint_every_ns is not None)
         runner.close()
     return report

@@ -5,11 +5,13 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from ..errors import Problem
+from ..checkpoint import require_serializable
+from ..errors import CheckpointError, Problem
 from ..resolver import BuildingResolver, MappedResolver, Resolver
 from ..scenario import COMMAND_LINE, Value, load_scenario
 from .cases import Case, cases_from_csv, cases_from_grid, cases_from_random, combine, parse_grid, validate_cases
 from .engine import SweepPlan
+from .results import RESUMED
 from .spec import SweepSpec, parse_spec
 
 RESULTS_FILE = "results.csv"
@@ -58,3 +60,27 @@ def make_plan(scenario_path: Path, *, cases_file: Path | None = None, grid: Sequ
     folder = Path(output_dir) if output_dir is not None else Path.cwd() / "logs" / spec.name
     return SweepPlan(spec, validated, folder.resolve(), Path(results_path or folder / RESULTS_FILE).resolve(),
                      record)
+
+
+def checkpoint_interval(plan: SweepPlan, seconds: float) -> int:
+    """``--checkpoint-every SECONDS`` in ns, checked before anything runs: the cases need logs, FMUs that can
+    serialize their state, and ids that are not another case's resumed log (``<case>.resumed-<n>``); one
+    ``CheckpointError`` lists every problem."""
+    problems = []
+    if not plan.record:
+        problems.append("--checkpoint-every writes into the cases' logs: it cannot go with --no-record")
+    for validated in plan.cases:
+        try:
+            require_serializable(validated.scenario)
+        except CheckpointError as exc:
+            if str(exc) not in problems:
+                problems.append(str(exc))
+    clashing = [v.case.id for v in plan.cases if RESUMED.search(f"{v.case.id}.mcap")]
+    if clashing:
+        problems.append("case ids ending in '.resumed-<n>' name the logs of resumed cases; rename "
+                        f"{', '.join(clashing[:5])}{' …' if len(clashing) > 5 else ''}")
+    if problems:
+        raise CheckpointError(problems[0] if len(problems) == 1 else
+                              f"{len(problems)} problems with --checkpoint-every:\n"
+                              + "\n".join(f"  - {p}" for p in problems))
+    return max(1, round(seconds * 1e9))

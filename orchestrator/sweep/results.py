@@ -16,6 +16,7 @@ import hashlib
 import json
 import math
 import os
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -26,6 +27,8 @@ from ..scenario import Scenario, Value
 
 HASH_FORMAT = "spacecosim-sweep-1"
 FIXED_COLUMNS = ("status", "error", "wall_time_s", "attempts", "log", "hash")
+CHECKPOINT_COLUMNS = ("resumed_from_s", "note")  # with --checkpoint-every
+RESUMED = re.compile(r"\.resumed-([0-9]+)\.mcap")  # <case>.resumed-<n>.mcap: the n-th resumption of <case>.mcap
 
 
 @dataclass
@@ -45,6 +48,9 @@ class CaseResult:
     attempts: int = 0
     exit_codes: list[int] = field(default_factory=list)  # of worker processes that died
     pid: int | None = None  # of the case process that produced the result
+    resumed_from_s: float | None = None  # --checkpoint-every: the simulated time its last run continued from
+    resumed_from_log: str = ""  # the log holding that checkpoint
+    note: str = ""  # e.g. why a checkpoint could not be used (the case restarted)
     format: str = HASH_FORMAT
 
     def __post_init__(self) -> None:
@@ -145,6 +151,24 @@ class ResultStore:
         os.replace(staged, path)
 
 
+def resumed_log(log: Path, n: int) -> Path:
+    """``<case>.resumed-<n>.mcap``, beside ``<case>.mcap`` (``log``): the log of the n-th resumption."""
+    return log.with_name(f"{log.stem}.resumed-{n}{log.suffix}")
+
+
+def log_chain(log: Path) -> list[tuple[int, Path]]:
+    """The logs of a case that exist: ``(0, <case>.mcap)`` and ``(n, <case>.resumed-<n>.mcap)``, by n."""
+    found = [(0, log)] if log.exists() else []
+    prefix = f"{log.stem}"
+    if log.parent.is_dir():
+        for path in log.parent.iterdir():
+            if path.name.startswith(prefix):
+                match = RESUMED.fullmatch(path.name[len(prefix):])
+                if match:
+                    found.append((int(match.group(1)), path))
+    return sorted(found)
+
+
 # ----------------------------------------------------------------------------------------------- table
 
 
@@ -159,30 +183,34 @@ def cell(value: Any) -> str:
     return str(value)
 
 
-def table_columns(results: Sequence[CaseResult], outputs: Sequence[str]) -> list[str]:
+def table_columns(results: Sequence[CaseResult], outputs: Sequence[str], checkpoints: bool = False) -> list[str]:
     parameters = list(dict.fromkeys(k for r in results for k in r.parameters))
-    return ["case", *parameters, *outputs, *FIXED_COLUMNS]
+    return ["case", *parameters, *outputs, *FIXED_COLUMNS, *(CHECKPOINT_COLUMNS if checkpoints else ())]
 
 
-def table_rows(results: Iterable[CaseResult], outputs: Sequence[str]) -> list[dict[str, str]]:
+def table_rows(results: Iterable[CaseResult], outputs: Sequence[str],
+               checkpoints: bool = False) -> list[dict[str, str]]:
     rows = []
     for r in results:
         row = {"case": r.case, **{k: cell(v) for k, v in r.parameters.items()},
                **{o: cell(r.outputs.get(o)) for o in outputs},
                "status": r.status, "error": r.error, "wall_time_s": f"{r.wall_time_s:.3f}",
                "attempts": str(r.attempts), "log": r.log_path, "hash": r.hash}
+        if checkpoints:
+            row.update(resumed_from_s=cell(r.resumed_from_s), note=r.note)
         rows.append(row)
     return rows
 
 
-def write_table(path: Path, results: Sequence[CaseResult], outputs: Sequence[str]) -> Path:
-    """Write the results table (one row per case, in case order) atomically; returns its path."""
+def write_table(path: Path, results: Sequence[CaseResult], outputs: Sequence[str], checkpoints: bool = False) -> Path:
+    """Write the results table (one row per case, in case order) atomically; returns its path. With
+    ``checkpoints`` (--checkpoint-every) it has the columns ``resumed_from_s`` and ``note`` too."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     staged = path.with_name(path.name + ".tmp")
     with open(staged, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=table_columns(results, outputs))
+        writer = csv.DictWriter(handle, fieldnames=table_columns(results, outputs, checkpoints))
         writer.writeheader()
-        writer.writerows(table_rows(results, outputs))
+        writer.writerows(table_rows(results, outputs, checkpoints))
     os.replace(staged, path)
     return path
