@@ -10,7 +10,10 @@ statistics, indexes). spacecosim's writer fills in all three. ``read_contents`` 
 * **damaged** (a CRC fails, a record does not parse, the file's closing magic is gone): the file is read
   record by record, every chunk decompressed and checked against its own CRC; a chunk that fails is left out
   and named in ``Contents.damage`` with the channels and message counts its message index records give (or
-  the summary's statistics, when the summary itself passed its CRC), so the rest of the log still reads;
+  the summary's statistics, when the summary itself passed its CRC), so the rest of the log still reads.
+  Only a chunk's own CRC vouches for it then, so a chunk whose CRC is 0 is left out too, and so is a Message,
+  Schema or Channel record between chunks (spacecosim writes none there: it is a record whose opcode a flipped
+  bit changed, such as a MessageIndex read as a Message of a real channel at a real time);
 * **cut short** (no footer: a process killed before it closed the file): read record by record up to the
   last complete record, ``Contents.cut`` says where and why the file ends.
 
@@ -124,12 +127,16 @@ def _crc(stream: BinaryIO, start: int, end: int) -> int:
     return crc
 
 
-def chunk_records(chunk: Chunk) -> list[Any]:
+def chunk_records(chunk: Chunk, require_crc: bool = False) -> list[Any]:
     """The records inside a chunk, decompressed (capped at its declared size) and checked against its CRC;
-    ``ValueError`` saying what is wrong otherwise."""
+    ``ValueError`` saying what is wrong otherwise. A chunk whose CRC is 0 (not computed) is refused when
+    ``require_crc``: nothing else vouches for its records then (the data section's CRC fails or is absent)."""
     size = chunk.uncompressed_size
     if size > MAX_CHUNK_BYTES:
         raise ValueError(f"it declares {size} uncompressed bytes, beyond any chunk spacecosim writes")
+    if require_crc and not chunk.uncompressed_crc:
+        raise ValueError("its CRC is 0 (not computed; spacecosim's writer always fills it in) and no CRC of the "
+                         "data section vouches for its records either, so they cannot be told intact")
     try:
         if chunk.compression == "zstd":
             import zstandard
@@ -213,7 +220,8 @@ class _Tail:
     footer: Footer
     summary: list[Any] | None = None  # the summary's records, None when it is absent or failed its CRC
     data_end_offset: int | None = None
-    data_ok: bool = False
+    data_ok: bool = False  # the data section's CRC matches, or is 0 (not computed)
+    data_verified: bool = False  # the data section's CRC is not 0 and matches: every record in it is intact
 
 
 def read_contents(stream: BinaryIO, size: int) -> Contents:
@@ -271,7 +279,7 @@ def _tail(stream: BinaryIO, size: int, damage: list[str]) -> _Tail | None:
     elif data_crc and _crc(stream, 0, tail.data_end_offset) != data_crc:
         damage.append(f"the data section (bytes 0–{tail.data_end_offset}) fails its CRC")
     else:
-        tail.data_ok = True
+        tail.data_ok, tail.data_verified = True, bool(data_crc)
     return tail
 
 
@@ -310,8 +318,15 @@ def _from_summary(stream: BinaryIO, tail: _Tail, contents: Contents) -> bool:
 
 
 def _scan(stream: BinaryIO, size: int, contents: Contents, tail: _Tail | None) -> None:
-    """One pass over the data section: every chunk decompressed and checked; damaged records named and skipped."""
+    """One pass over the data section: every chunk decompressed and checked; damaged records named and skipped.
+
+    Unless the data section's CRC verified every byte, only a chunk's own CRC vouches for what it holds, and
+    nothing for the records between chunks: a Message, Schema or Channel record there (spacecosim's writer puts
+    none there; a MessageIndex record with one bit flipped in its opcode parses as a Message of a real channel
+    and time) is damage, left out, and so is a chunk whose CRC is 0 and a DataEnd or Footer before the end of
+    the data section (a flipped opcode that would end the scan early)."""
     finished = tail is not None
+    verified = tail is not None and tail.data_verified
     trusted = tail.summary if tail is not None else None  # passed its CRC: schemas and channels to fall back on
     end_of_data = tail.footer_offset if tail is not None else size
     loss = _Loss(contents, trusted)
@@ -349,14 +364,22 @@ def _scan(stream: BinaryIO, size: int, contents: Contents, tail: _Tail | None) -
             continue
         loss.close()
         if isinstance(record, DataEnd | Footer):  # the end of the data section (the summary is the tail's)
+            if finished and tail.data_end_offset is not None and at < tail.data_end_offset:
+                contents.damage.append(f"the {record_name(opcode)} at byte {at} lies before the end of the data "
+                                       f"section (byte {tail.data_end_offset}): a damaged record; skipped")
+                continue
             if not finished:
                 contents.damage.append(f"the file has a {record_name(opcode)} at byte {at} but no intact footer "
                                        "and closing magic at its end")
             break
         if isinstance(record, Chunk):
-            problem = _take_chunk(record, at, RECORD_HEADER.size + length, contents)
+            problem = _take_chunk(record, at, RECORD_HEADER.size + length, contents, require_crc=not verified)
             if problem is not None:
                 loss.open(problem)
+        elif isinstance(record, Message | Schema | Channel) and not verified:
+            contents.damage.append(f"the {record_name(opcode)} at byte {at} lies between chunks, where spacecosim's "
+                                   "writer puts none, and no CRC vouches for it: a damaged record (a flipped "
+                                   "opcode); left out")
         else:
             _take(contents, record)
     loss.close()
@@ -411,10 +434,10 @@ def _use_trusted_summary(trusted: list[Any], contents: Contents) -> None:
                                    "summary's statistics) cannot be read")
 
 
-def _take_chunk(chunk: Chunk, offset: int, length: int, contents: Contents) -> str | None:
+def _take_chunk(chunk: Chunk, offset: int, length: int, contents: Contents, require_crc: bool) -> str | None:
     """Take the records of a chunk; the damage entry's start when it is damaged."""
     try:
-        records = chunk_records(chunk)
+        records = chunk_records(chunk, require_crc)
     except ValueError as exc:
         return (f"the Chunk record at byte {offset} (log times {chunk.message_start_time}–"
                 f"{chunk.message_end_time} by its header) is damaged: {exc}")

@@ -21,6 +21,7 @@ Times: ``log_time`` is Unix time in integer nanoseconds (scenario epoch + simula
 from __future__ import annotations
 
 import fnmatch
+import functools
 import heapq
 import io
 import json
@@ -316,7 +317,7 @@ def _decoder(channel: Channel, schema: Schema | None, table: Sequence[SignalFiel
     if not table or channel.message_encoding != FMU_MESSAGE_ENCODING:
         return None
     try:
-        decode = Ros1DecoderFactory().decoder_for(FMU_MESSAGE_ENCODING, schema)
+        decode = _ros1_decoder(schema.name, schema.encoding, schema.data)
     except Exception as exc:  # noqa: BLE001 - a schema that is not ROS 1 message text (InvalidMsgSpec, …)
         raise LogFormatError(f"the schema of {channel.topic} is damaged or not ROS 1 message text "
                              f"({type(exc).__name__}: {exc})") from None
@@ -329,6 +330,14 @@ def _decoder(channel: Channel, schema: Schema | None, table: Sequence[SignalFiel
         return {variable: getattr(message, name) for name, variable in fields}
 
     return to_dict
+
+
+@functools.lru_cache(maxsize=256)
+def _ros1_decoder(name: str, encoding: str, data: bytes) -> Callable[[bytes], Any] | None:
+    """The ROS 1 decoder of a schema, generated once per schema text: mcap-ros1-support generates a Python
+    module for each, in a new temporary folder that it appends to ``sys.path`` (until the process exits), so
+    generating it at every ``open_log`` made every later import slower (ten thousand opens: seconds each)."""
+    return Ros1DecoderFactory().decoder_for(FMU_MESSAGE_ENCODING, Schema(id=0, data=data, encoding=encoding, name=name))
 
 
 def _undecodable(topic: str, why: str) -> Callable[[bytes], dict[str, Any]]:

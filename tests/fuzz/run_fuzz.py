@@ -66,7 +66,7 @@ def main() -> int:
         started = time.perf_counter()
 
         @seed(args.seed)
-        @_settings(args.scenarios)
+        @_settings(max(args.scenarios, 1))  # hypothesis refuses 0; the case runs only when asked for
         @given(st.data())
         def scenario_case(data):
             case = draw_scenario(data.draw, fmu)
@@ -91,7 +91,7 @@ def main() -> int:
         started = time.perf_counter()
 
         @seed(args.seed)
-        @_settings(args.logs)
+        @_settings(max(args.logs, 1))
         @given(st.data())
         def log_case(data):
             name, case = draw_damage(data.draw, logs)

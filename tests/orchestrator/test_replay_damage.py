@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import re
 import struct
+import zlib
 
 import pytest
 from fuzz.mutations import make_logs
@@ -163,3 +164,86 @@ def test_the_plain_mcap_recipe_of_the_docs_reads_a_cut_short_log(logs, tmp_path)
     full = tmp_path / "full.mcap"
     full.write_bytes(data)
     assert namespace["read_messages"](full) == read_log_messages(full)  # and a finished log whole
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+def test_a_message_index_whose_opcode_lost_a_bit_is_damage_not_a_message(logs, tmp_path, compression):
+    """0x07 (MessageIndex) with bit 1 flipped is 0x05 (Message): its body parses as a message of the channel it
+    indexes, at the time of that chunk's first message, with the index entries as data. The fuzzer found one
+    such message read as if written; nothing but a chunk's own CRC vouches for a damaged file's records, so a
+    Message between chunks is damage. Bit 3 makes a DataEnd (0x0F), which must not end the scan early."""
+    data, written = logs[compression]
+    indexes = [o for o, opcode, _ in records(data) if opcode == 0x07 and o < data.rfind(DATA_END)]
+    assert len(indexes) > 10
+    path = tmp_path / "index.mcap"
+    for offset in indexes:
+        for bit in (1, 3):
+            path.write_bytes(flipped(data, offset, bit))
+            with open_log(path) as log:
+                assert log.status == "damaged", (offset, bit)
+                assert messages(log) == written, (offset, bit)  # the index is lost, every message still reads
+                what = "lies between chunks" if bit == 1 else "before the end of the data section"
+                assert any(f"at byte {offset} " in d and what in d for d in log.damage), log.damage
+
+
+def test_bits_flipped_inside_zstd_chunk_payloads_never_read_as_other_messages(logs, tmp_path):
+    """Every third byte of the compressed records of every zstd chunk, one bit each: the log reads as damaged, that
+    chunk named and its messages left out (or all of them, when zstd ignores that bit and the chunk's CRC
+    holds), or is refused; what it reads was written."""
+    data, written = logs["zstd"]
+    path = tmp_path / "payload.mcap"
+    outcomes: dict[str, int] = {}
+    for offset, opcode, length in records(data):
+        if opcode != 0x06 or offset > data.rfind(DATA_END):
+            continue
+        for position in range(_payload_start(data, offset), offset + 9 + length, 3):  # 1 300 of 3 900
+            path.write_bytes(flipped(data, position, position % 8))
+            try:
+                with open_log(path) as log:
+                    status, read, damage = log.status, messages(log), "\n".join(log.damage)
+            except LogFormatError:
+                status, read, damage = "refused", set(), ""
+            assert status in ("damaged", "refused") and read <= written, (position, status)
+            if status == "damaged" and read != written:
+                assert f"the Chunk record at byte {offset} " in damage, (position, damage)
+            kind = status if read != written else "damaged, all read"  # a bit zstd ignores: the chunk's CRC holds
+            outcomes[kind] = outcomes.get(kind, 0) + 1
+    assert outcomes["damaged"] > 1000 and outcomes["damaged"] > 10 * outcomes.get("damaged, all read", 0), outcomes
+
+
+def _payload_start(data: bytes, chunk: int) -> int:
+    """Where the (compressed) records of the Chunk record at ``chunk`` start: after its start and end times,
+    uncompressed size and CRC, compression string and records length."""
+    at = chunk + 9 + 8 + 8 + 8 + 4
+    return at + 4 + struct.unpack_from("<I", data, at)[0] + 8
+
+
+def _with_chunk_crc_zero(data: bytes, chunk: int, *, fix_data_crc: bool) -> bytes:
+    damaged = bytearray(data)
+    damaged[chunk + 9 + 24:chunk + 9 + 28] = bytes(4)
+    if fix_data_crc:  # as a writer that leaves chunk CRCs out but computes the data section's would
+        data_end = data.rfind(DATA_END)
+        damaged[data_end + 9:data_end + 13] = struct.pack("<I", zlib.crc32(damaged[:data_end]))
+    return bytes(damaged)
+
+
+def test_a_chunk_whose_crc_is_zero_reads_when_the_data_section_crc_vouches_for_it_and_is_left_out_otherwise(
+        logs, tmp_path):
+    """CRC 0 means "not computed". With the data section's CRC matching, the chunk is read (finished, every
+    message); in a file whose data section fails its CRC nothing tells whether that chunk is the damaged part,
+    so it is left out and named (spacecosim's writer always fills the chunk CRC in)."""
+    data, written = logs["zstd"]
+    chunk = [o for o, opcode, _ in records(data) if opcode == 0x06][3]
+    path = tmp_path / "crc0.mcap"
+    path.write_bytes(_with_chunk_crc_zero(data, chunk, fix_data_crc=True))
+    with open_log(path) as log:
+        assert log.status == "finished" and messages(log) == written
+    for position in (None, _payload_start(data, chunk) + 40):
+        damaged = _with_chunk_crc_zero(data, chunk, fix_data_crc=False)
+        path.write_bytes(damaged if position is None else flipped(damaged, position, 2))
+        with open_log(path) as log:
+            assert log.status == "damaged"
+            assert any(d.startswith(f"the Chunk record at byte {chunk} ") and "its CRC is 0" in d
+                       for d in log.damage), log.damage
+            read = messages(log)
+            assert read < written
