@@ -28,6 +28,7 @@ from .algorithms import Algorithm, link_slaves, make_algorithm
 from .build import REPO_ROOT
 from .checkpoint import Checkpoint, scenario_digest
 from .errors import CheckpointError, FmuError, RunFailed, RunInterrupted
+from .logformat import format_utc
 from .manipulators import Manipulator, ScheduledEvents, TriggeredEvents
 from .observers import (
     CheckpointWriter,
@@ -302,12 +303,12 @@ class Execution:
             def advance(k: int, t_ns: int) -> tuple[bool, int]:
                 return step(k, t_ns / NS_PER_S), start_ns + (k + 1) * step_ns
 
-        stop_ns = sim.stop_ns
+        end_ns = sim.end_ns  # stop, or without one the last step whose log time MCAP can hold
         manipulators = tuple(m.step_starting for m in self.manipulators)
         observers = tuple(o.step_complete for o in self.observers)
         k, t_ns = self.k, self.t_ns
         try:
-            while stop_ns is None or t_ns < stop_ns:
+            while t_ns < end_ns:
                 for manipulate in manipulators:
                     manipulate(k, t_ns)
                 alive, t_ns = advance(k, t_ns)
@@ -326,6 +327,10 @@ class Execution:
             self.k, self.t_ns = k, t_ns
             if self.stepper is not None:
                 self.summary.steps_rejected = self.stepper.rejected
+        if sim.stop_ns is None:
+            return Status.COMPLETED, (f"{sim.stop_when} did not become true before t = {t_ns / NS_PER_S:.10g} s, "
+                                      f"the last step whose log time ({format_utc(sim.epoch_ns + t_ns)}) an MCAP "
+                                      "log can hold (unsigned 64-bit nanoseconds from 1970): the run ends there")
         return Status.COMPLETED, f"reached stop time {t_ns / NS_PER_S:.10g} s"
 
     def _rollback_advance(self):
@@ -344,7 +349,7 @@ class Execution:
             return flags
 
         def advance(k: int, t_ns: int) -> tuple[bool, int]:  # noqa: ARG001 (the fixed loop's signature)
-            limits = [n for n in (sim.stop_ns, *(next_time() for next_time in next_times)) if n is not None]
+            limits = [n for n in (sim.end_ns, *(next_time() for next_time in next_times)) if n is not None]
             unset = [] if tolerance_ns is None else [f for f in watched() if not f[0][f[1]]]  # false at t
             alive, end_ns = stepper.advance(t_ns, min(limits) if limits else None)
             if alive and any(values[index] for values, index in unset):

@@ -239,6 +239,14 @@ class Simulation:
     def step_s(self) -> float:
         return self.step_ns / NS_PER_S
 
+    @property
+    def end_ns(self) -> int:
+        """Where the run ends at the latest: ``stop`` or, without one (``stop_when`` only), the last time of the
+        step grid whose log time, epoch + t, MCAP can hold (unsigned 64-bit ns: 2554-07-21T23:34:33Z)."""
+        if self.stop_ns is not None:
+            return self.stop_ns
+        return self.start_ns + (MAX_LOG_TIME_NS - self.epoch_ns - self.start_ns) // self.step_ns * self.step_ns
+
 
 @dataclass(frozen=True)
 class Scenario:
@@ -463,7 +471,7 @@ class _Checker:
             self.problem("simulation.description", f"must be text, got {type(description).__name__}")
             description = ""
         if epoch is not None:
-            self.log_time_range(epoch, start_ns, stop_ns)
+            self.log_time_range(epoch, start_ns, stop_ns, step_ns)
         isolation = self.isolation(table.get("isolation", DEFAULT_ISOLATION), "simulation.isolation")
         step_timeout_s = self.step_timeout(table.get("step_timeout"), "simulation.step_timeout")
         self.start_ns, self.stop_ns, self.step_ns = start_ns, stop_ns, step_ns  # also for later checks
@@ -618,9 +626,16 @@ class _Checker:
             return None
         return parsed
 
-    def log_time_range(self, epoch: datetime, start_ns: int | None, stop_ns: int | None) -> None:
-        """Every message's log time, epoch + simulated time, must be an unsigned 64-bit count of nanoseconds."""
+    def log_time_range(self, epoch: datetime, start_ns: int | None, stop_ns: int | None,
+                       step_ns: int | None) -> None:
+        """Every message's log time, epoch + simulated time, must be an unsigned 64-bit count of nanoseconds.
+        Without a stop the run ends at the last step whose log time fits (``Simulation.end_ns``): the first
+        step at least must."""
         epoch_ns = _epoch_ns(epoch)
+        if stop_ns is None and start_ns is not None and step_ns and epoch_ns + start_ns >= 0 and (
+                epoch_ns + start_ns + step_ns > MAX_LOG_TIME_NS):
+            self.problem("simulation.stop_when", "without a stop the run ends at the last step whose log time "
+                         "MCAP can hold (2554-07-21T23:34:33Z), and its first step would already end after it")
         if start_ns is not None and epoch_ns + start_ns < 0:
             self.problem("simulation.start", f"the run would start {(-epoch_ns - start_ns) / NS_PER_S:g} s before "
                          "1970-01-01 (epoch + start < 0): MCAP log times (Unix time) cannot hold it")

@@ -235,6 +235,8 @@ def runnable_problems(scenario) -> list[str]:
         found.append("log time of the start below 0")
     if sim.stop_ns is not None and sim.epoch_ns + sim.stop_ns >= 2**64:
         found.append("log time of the stop beyond 64 bits")
+    if not sim.start_ns < sim.end_ns or sim.epoch_ns + sim.end_ns >= 2**64:
+        found.append("no step whose log time fits 64 bits before the end (stop, or the last writable time)")
     if not CHUNK_SIZE_BYTES[0] <= scenario.record.chunk_size_bytes <= CHUNK_SIZE_BYTES[1]:
         found.append("chunk size out of bounds")
     if math.lcm(*(i.step_multiple for i in scenario.fmus.values())) > MAX_SCHEDULE:

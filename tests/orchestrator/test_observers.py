@@ -178,3 +178,29 @@ def test_finite_outputs_whose_sum_overflows_are_not_warned(tmp_path):
     slaves = {"big": MockSlave("big", outputs={"p": lambda t, v: 1e308, "q": lambda t, v: math.inf})}
     assert run_mocks(slaves, tmp_path, connections=(), stop_s=0.3, step_s=0.1).warnings == [
         "FMU 'big' output q = inf at t = 0 s (first non-finite value of this output)"]
+
+
+def test_stop_when_without_stop_ends_at_the_last_log_time_mcap_can_hold(tmp_path):
+    """No stop and a flag that never rises: the run ends at the last step of the grid whose log time fits an
+    unsigned 64-bit count of nanoseconds (2554-07-21T23:34:33.709551615Z), completed, with a message saying
+    so; the log is finished and holds every step up to there."""
+    from datetime import UTC, datetime
+
+    from helpers import read_log_messages as read
+
+    from orchestrator.replay.reader import open_log
+
+    slaves = ring()
+    slaves["flag"] = MockSlave("flag", outputs={"up": lambda t, v: False}, output_types={"up": "Boolean"})
+    scenario = scenario_of(slaves, stop_s=None, step_s=0.5, stop_when=SignalRef("flag", "up"))
+    sim = replace(scenario.simulation, epoch=datetime(2554, 7, 21, 23, 34, 30, tzinfo=UTC))  # 3.7 s before
+    assert sim.end_ns == 3_500_000_000 and sim.epoch_ns + sim.end_ns + sim.step_ns >= 2**64
+    log = tmp_path / "limit.mcap"
+    summary = run_scenario(replace(scenario, simulation=sim), log_path=log, make_slave=lambda i: slaves[i.name])
+    assert summary.status == Status.COMPLETED and summary.steps == 7 and summary.sim_end_s == 3.5
+    assert summary.message == ("flag.up did not become true before t = 3.5 s, the last step whose log time "
+                               "(2554-07-21T23:34:33.500000000Z) an MCAP log can hold (unsigned 64-bit nanoseconds "
+                               "from 1970): the run ends there")
+    with open_log(log) as opened:
+        assert opened.status == "finished" and opened.end_ns == sim.epoch_ns + 3_500_000_000 < 2**64
+    assert max(t for _, t, _ in read(log)) == sim.epoch_ns + 3_500_000_000

@@ -204,3 +204,32 @@ def test_an_integer_beyond_32_bits_is_a_problem(tmp_path):
     path.write_text('[simulation]\nname = "t"\nstop = 1.0\nstep = 1.0\n[fmus.tps]\nfmu = "tps"\n'
                     "[fmus.tps.parameters]\nflights = 99999999999\n")
     assert any("fmus.tps.parameters.flights: 'flights' is a 32-bit FMI Integer" in p for p in problems_of(path))
+
+
+def test_stop_when_without_stop_is_bounded_by_the_last_log_time(tmp_path, linear_fmu):
+    """Without ``stop`` the run ends at the last step of the grid whose log time fits 64 bits
+    (``Simulation.end_ns``); an epoch and step whose first step would already end beyond it are a problem of
+    ``stop_when``, found by validation."""
+    from datetime import UTC, datetime
+
+    from orchestrator.scenario import MAX_LOG_TIME_NS, SignalRef, Simulation
+
+    path = tmp_path / "s.toml"
+    path.write_text(f"""
+[simulation]
+name = "s"
+epoch = "2554-07-21T23:34:30Z"
+step = 4.0
+stop_when = "a.y"
+[fmus.a]
+fmu = "{linear_fmu.as_posix()}"
+""")
+    assert any("simulation.stop_when: without a stop the run ends at the last step whose log time MCAP can hold "
+               "(2554-07-21T23:34:33Z), and its first step would already end after it" in p for p in problems_of(path))
+    for epoch, start_ns, step_ns in ((datetime(2010, 3, 1, tzinfo=UTC), 0, 100_000_000),
+                                     (datetime(2554, 7, 21, 23, 34, 30, tzinfo=UTC), 250_000_000, 1_000_000_000),
+                                     (datetime(1970, 1, 1, tzinfo=UTC), -0, 3)):
+        sim = Simulation("s", epoch, start_ns, None, SignalRef("a", "flag"), step_ns, "jacobi")
+        assert (sim.end_ns - start_ns) % step_ns == 0
+        assert sim.epoch_ns + sim.end_ns <= MAX_LOG_TIME_NS < sim.epoch_ns + sim.end_ns + step_ns
+    assert Simulation("s", epoch, 0, 5_000_000_000, None, step_ns, "jacobi").end_ns == 5_000_000_000
