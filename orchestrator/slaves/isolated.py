@@ -196,6 +196,7 @@ class IsolatedSlave(Slave):
 
     def set_values(self, values: Mapping[str, Value], call: str = "fmi2Set*") -> None:
         self._fresh = False
+        call = call.replace("fmi2Set*", self._calls["set_values"], 1)  # the FMU's own version's name, for errors
         self._call("set_values", dict(values), call, name=call)
 
     def get_values(self, names: Sequence[str]) -> dict[str, Value]:

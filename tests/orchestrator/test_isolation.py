@@ -573,6 +573,23 @@ def test_an_isolated_fmi3_slave_names_the_fmi3_calls_when_its_worker_dies(native
     assert not isinstance(errors["process"], FmuProcessError)
 
 
+def test_an_isolated_fmi3_slave_names_an_events_set_in_fmi3_terms(native_fmu3, tmp_path):
+    """The master's events name their call "fmi2Set* (scheduled event)"; a worker of an FMI 3.0 FMU that has
+    died by then says fmi3Set*."""
+    slave = IsolatedSlave(load_scenario(_native_alone(native_fmu3, tmp_path)).fmus["n"])
+    try:
+        slave.instantiate()
+        slave.initialize({}, 0.0, None)
+        pid = slave.worker["pid"]
+        os.kill(pid, signal.SIGKILL)
+        _wait_until(lambda: _gone(pid), timeout_s=10)
+        with pytest.raises(FmuProcessError) as caught:
+            slave.set_values({"steps": 5}, "fmi2Set* (scheduled event)")
+    finally:
+        slave.shutdown()
+    assert caught.value.call == "fmi3Set* (scheduled event)"
+
+
 # ----------------------------------------------------------------------------------------------- sweeps
 
 SWEEP = """\
