@@ -143,6 +143,13 @@ def validate_command(args: argparse.Namespace) -> int:
     print(f"{args.scenario}: valid — {len(scenario.fmus)} FMU(s), {len(scenario.connections)} connection(s), "
           f"{len(scenario.events)} event(s); step {sim.step_s:g} s, stop {stop}"
           + (f", stop when {sim.stop_when}" if sim.stop_when else "") + f", {sim.algorithm}")
+    control = sim.step_control
+    if control is not None:
+        measured = ", ".join(control.signals) or "the connected outputs"
+        print(f"  step control: {control.error_test} on {measured} (tolerance {control.tolerance:g}, absolute "
+              f"{control.absolute_tolerance:g}), steps {control.min_step_ns / 1e9:g}–{control.max_step_ns / 1e9:g} s")
+    if sim.event_tolerance_ns is not None:
+        print(f"  events and stop_when located by bisection to {sim.event_tolerance_ns / 1e9:g} s")
     for connection in scenario.connections:
         if connection.transformed:
             print(f"  {connection.source} → {connection.target}: {conversion_text(scenario, connection)}")

@@ -13,7 +13,7 @@ import math
 from dataclasses import replace
 
 import pytest
-from helpers import read_log_messages
+from helpers import read_log_messages, run_cli
 from mock_systems import RING, ring, scenario_of
 
 from orchestrator.algorithms import link_slaves, make_algorithm
@@ -338,3 +338,12 @@ def test_bounded_difference_locates_a_known_crossing_after_steps_taken_since_the
         assert summary.status == Status.STOPPED and crossing_ns <= end_ns <= crossing_ns + 1_000, end_ns
         results.append((summary.steps, summary.steps_rejected, summary.sim_end_s, summary.outputs))
     assert results[0][0] > 2 * execution.SAVE_EVERY and results[0] == results[1]
+
+
+def test_validate_says_how_steps_are_controlled(oscillator):
+    path = with_step_control(oscillator(stop=2.0, step=0.01))
+    done = run_cli("validate", path, "--set", "simulation.step_control.error_test=bounded-difference",
+                   "--set", "simulation.event_tolerance=0.001")
+    assert done.returncode == 0, done.stderr
+    assert ("  step control: bounded-difference on the connected outputs (tolerance 1e-05, absolute 1e-05), "
+            "steps 1e-05–1 s\n  events and stop_when located by bisection to 0.001 s\n") in done.stdout
