@@ -45,7 +45,10 @@ def fmpy_run(tmp_path: Path, fmu: Path, stop_s: float, step_s: float, signals: l
         rows = [row for row in result if row["time"] > 0]
         series = {{"time_s": [float(row["time"]) for row in rows]}}
         series.update({{s: [float(row[s]) for row in rows] for s in {signals!r}}})
-        json.dump(series, open({str(out)!r}, "w"))
+        with open({str(out)!r}, "w") as file:
+            json.dump(series, file)
+        import os
+        os._exit(0)  # pythonfmu's C++ statics can abort a host at interpreter exit (docs/orchestrator.md)
     """, timeout_s=300)
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(out.read_text())
