@@ -15,10 +15,38 @@ from pathlib import Path
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
+# Runs the code as ``python -c`` would (in __main__, the same exit status for an exception or SystemExit), then
+# ends the interpreter with os._exit: pythonfmu's C++ statics can abort a process that loaded a pythonfmu FMU
+# during the interpreter's own exit ("corrupted double-linked list", docs/orchestrator.md), after the code ran.
+_RUNNER = """
+def _run_then_exit():
+    import os, sys, traceback
+    status, code = 0, sys.argv.pop(1)  # sys.argv is then ["-c"], as for python -c CODE
+    try:
+        exec(compile(code, "<string>", "exec"), sys.modules["__main__"].__dict__)
+    except SystemExit as stop:
+        if stop.code is None or isinstance(stop.code, int):
+            status = stop.code or 0
+        else:
+            print(stop.code, file=sys.stderr)
+            status = 1
+    except BaseException:
+        traceback.print_exc()
+        status = 1
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
+
+
+_run_then_exit()
+"""
+
+
 def run_python(code: str, *, timeout_s: float = 600, cwd: Path | None = None,
                env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    """Run ``code`` in a fresh interpreter of this venv; returns the completed process (text output)."""
-    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
+    """Run ``code`` in a fresh interpreter of this venv; returns the completed process (text output). The
+    interpreter ends with ``os._exit`` once the code has run (see ``_RUNNER``)."""
+    return subprocess.run([sys.executable, "-c", _RUNNER, textwrap.dedent(code)], capture_output=True, text=True,
                           timeout=timeout_s, cwd=cwd or REPO_ROOT, env={**os.environ, **(env or {})})
 
 
