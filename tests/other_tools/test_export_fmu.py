@@ -47,8 +47,6 @@ def fmpy_run(tmp_path: Path, fmu: Path, stop_s: float, step_s: float, signals: l
         series.update({{s: [float(row[s]) for row in rows] for s in {signals!r}}})
         with open({str(out)!r}, "w") as file:
             json.dump(series, file)
-        import os
-        os._exit(0)  # pythonfmu's C++ statics can abort a host at interpreter exit (docs/orchestrator.md)
     """, timeout_s=300)
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(out.read_text())
