@@ -82,9 +82,23 @@ def ran(done: subprocess.CompletedProcess, output: Path) -> bool:
             and output.stat().st_size > 0)
 
 
+@pytest.fixture(scope="module")
+def results_here(tmp_path_factory, built_fmu) -> dict[str, str]:
+    """Each standalone FMU's ``fmpy simulate`` result in this project's venv (the same for every host)."""
+    folder = tmp_path_factory.mktemp("here")
+    results = {}
+    for name in sorted(STANDALONE):
+        here = folder / f"{name}-here.csv"
+        done = simulate(REPO_ROOT / ".venv" / "bin" / "fmpy", built_fmu(name), name, here)
+        assert ran(done, here), done.stderr[-3000:]
+        results[name] = here.read_text()
+    return results
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(("version", "python"), HOSTS)
-def test_fmus_deploy_into_a_fresh_environment_and_run_there_as_here(version, python, tmp_path, built_fmu):
+def test_fmus_deploy_into_a_fresh_environment_and_run_there_as_here(version, python, tmp_path, built_fmu,
+                                                                    results_here):
     if python is None:
         pytest.skip(f"no Python {version} here (looked in /usr/bin, /usr/local/bin, pyenv's versions and uv's)")
     if tuple(map(int, version.split("."))) < REQUIRES_PYTHON:
@@ -109,10 +123,8 @@ def test_fmus_deploy_into_a_fresh_environment_and_run_there_as_here(version, pyt
                               capture_output=True, text=True, env=CLEAN_ENV, timeout=900)
         assert done.returncode == 0, f"{name}: {done.stderr[-3000:]}"
     for name in sorted(STANDALONE):
-        there, here = tmp_path / f"{name}-there.csv", tmp_path / f"{name}-here.csv"
+        there = tmp_path / f"{name}-there.csv"
         done = simulate(venv / "bin" / "fmpy", built_fmu(name), name, there)
         assert ran(done, there), f"{name} in the deployed environment: {done.stderr[-3000:]}"
-        done = simulate(REPO_ROOT / ".venv" / "bin" / "fmpy", built_fmu(name), name, here)
-        assert ran(done, here), done.stderr[-3000:]
-        assert there.read_text() == here.read_text(), f"{name}: the deployed FMU gives other numbers"
+        assert there.read_text() == results_here[name], f"{name}: the deployed FMU gives other numbers"
     print(python, subprocess.run([str(host), "--version"], capture_output=True, text=True).stdout.strip())
