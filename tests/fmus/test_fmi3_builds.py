@@ -14,6 +14,7 @@ import json
 import math
 
 import pytest
+import test_fmu_state as fmi2_state
 from helpers import REPO_ROOT, run_cli, run_python
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
@@ -180,14 +181,7 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi3 import FMU3Slave, fmi3FMUState
 
-case = json.loads(sys.argv[1])
-md = read_model_description(case["fmu"])
-by_type = {}
-for v in md.modelVariables:
-    by_type.setdefault(v.type, []).append(v)
-vr = {v.name: v.valueReference for v in md.modelVariables}
-unzipped = extract(case["fmu"])
-
+""" + fmi2_state.DESCRIPTION + """
 
 class Instance:
     \"\"\"An FMU3Slave under the names of the FMI 2.0 calls the shared scripts make.\"\"\"
@@ -222,9 +216,7 @@ def instance(name, parameters):
     return Instance(name, parameters)
 
 
-def inputs(t):
-    return eval(case["inputs"], {"math": math, "t": t}) if case["inputs"] else {}
-
+""" + fmi2_state.INPUTS + """
 
 def values(instance):
     row, fmu = {}, instance.fmu
@@ -235,20 +227,12 @@ def values(instance):
     return row
 
 
-def step(fmu, k):
-    t = k * case["step"]
-    for key, value in inputs(t).items():
-        fmu.setReal([vr[key]], [value])
-    fmu.doStep(currentCommunicationPoint=t, communicationStepSize=case["step"])
-    return values(fmu)
-"""
+""" + fmi2_state.STEP
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", BUILTIN)
 def test_fmi3_state_set_back_and_deserialized_in_a_fresh_process_continue_bit_for_bit(name, builds, tmp_path):
-    import test_fmu_state as fmi2_state
-
     model = read_fmu_model(builds[name][1])
     assert model.can_get_and_set_state and model.can_serialize_state
     case = {**fmi2_state.CASES[name], "fmu": str(builds[name][1]), "dir": str(tmp_path)}

@@ -17,12 +17,8 @@ import math
 import pytest
 from helpers import run_python
 
-COMMON = """
-import json, math, os, sys
-from pathlib import Path
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-
+# The parts of the FMU scripts that do not depend on the FMI version (test_fmi3_builds.py reuses them)
+DESCRIPTION = """\
 case = json.loads(sys.argv[1])
 md = read_model_description(case["fmu"])
 by_type = {}
@@ -30,7 +26,29 @@ for v in md.modelVariables:
     by_type.setdefault(v.type, []).append(v)
 vr = {v.name: v.valueReference for v in md.modelVariables}
 unzipped = extract(case["fmu"])
+"""
 
+INPUTS = """\
+def inputs(t):
+    return eval(case["inputs"], {"math": math, "t": t}) if case["inputs"] else {}
+"""
+
+STEP = """\
+def step(fmu, k):
+    t = k * case["step"]
+    for key, value in inputs(t).items():
+        fmu.setReal([vr[key]], [value])
+    fmu.doStep(currentCommunicationPoint=t, communicationStepSize=case["step"])
+    return values(fmu)
+"""
+
+COMMON = """
+import json, math, os, sys
+from pathlib import Path
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+""" + DESCRIPTION + """
 
 def instance(name, parameters):
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
@@ -45,9 +63,7 @@ def instance(name, parameters):
     return fmu
 
 
-def inputs(t):
-    return eval(case["inputs"], {"math": math, "t": t}) if case["inputs"] else {}
-
+""" + INPUTS + """
 
 def values(fmu):
     row = {}
@@ -59,13 +75,7 @@ def values(fmu):
     return row
 
 
-def step(fmu, k):
-    t = k * case["step"]
-    for key, value in inputs(t).items():
-        fmu.setReal([vr[key]], [value])
-    fmu.doStep(currentCommunicationPoint=t, communicationStepSize=case["step"])
-    return values(fmu)
-"""
+""" + STEP
 
 REFERENCE = COMMON + """
 fmu = instance("reference", case["parameters"])
