@@ -98,6 +98,7 @@ class AdaptiveStepper:
         chosen = extra_signals if self.bounded and extra_signals else (*coupling_signals(links), *extra_signals)
         measured = {(id(values), i): (values, i) for values, i in chosen}
         self.signals = list(measured.values())
+        self._before = [0.0] * len(self.signals)  # the measured signals at the start of a step (bounded difference)
         self.control = control
         self.h_ns = self.reference_ns = step_ns
         self.rejected = 0
@@ -133,11 +134,14 @@ class AdaptiveStepper:
 
     def _bounded(self, t_ns: int, h_ns: int) -> tuple[bool, float]:
         """One step of h from t; returns (alive, the largest weighed change of a measured signal over it)."""
-        before = self._values()
+        before = self._before
+        for j, (values, i) in enumerate(self.signals):
+            before[j] = values[i]
         alive = self._step(t_ns, h_ns)
         control = self.control
         change = 0.0
-        for y0, y1 in zip(before, self._values(), strict=True):
+        for y0, (values, i) in zip(before, self.signals, strict=True):
+            y1 = values[i]
             weight = control.absolute_tolerance + control.tolerance * max(abs(y0), abs(y1))
             change = max(change, abs(y1 - y0) / weight)
         return alive, change
