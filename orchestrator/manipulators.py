@@ -53,7 +53,7 @@ def _apply(changes, slaves: Mapping[str, Slave]) -> None:
     for ref, value in changes:
         by_fmu.setdefault(ref.fmu, {})[ref.variable] = value
     for fmu, values in by_fmu.items():
-        slaves[fmu].set_values(values, "fmi2Set* (scheduled event)")
+        slaves[fmu].set_values(values, "scheduled event")
 
 
 class TriggeredEvents(Manipulator):

@@ -181,7 +181,7 @@ def _replay(log: RunLog, slave: Slave, run, inputs: list[Signal], outputs: list[
         data = message.decode()
         while t_ns < record_ns and result.ended_at_s is None:
             while next_event < len(events) and events[next_event][0] <= t_ns:
-                slave.set_values(events[next_event][1], "fmi2Set* (scheduled event)")
+                slave.set_values(events[next_event][1], "scheduled event")
                 result.events_applied += 1
                 next_event += 1
             end_ns = t_ns + multiple_ns

@@ -148,8 +148,9 @@ class Slave(ABC):
         """
 
     @abstractmethod
-    def set_values(self, values: Mapping[str, Value], call: str = "fmi2Set*") -> None:
-        """Set variables by name (start values, scheduled events: resolves names; ``call`` names it in errors)."""
+    def set_values(self, values: Mapping[str, Value], why: str = "") -> None:
+        """Set variables by name (start values, scheduled events: resolves names). ``why`` (``"scheduled
+        event"``) follows the FMI call's name in errors: ``fmi2SetReal (scheduled event)``."""
 
     def get_values(self, names: Sequence[str]) -> dict[str, Value]:
         """Read variables by name (outside the stepping loop)."""

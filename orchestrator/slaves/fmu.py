@@ -179,14 +179,14 @@ class FmuSlave(FmiPorts, FmiStatusMapping, Slave):
         self.time_s = start_s
         self._guarded("fmi2SetupExperiment", lambda: self._fmu.setupExperiment(startTime=start_s, stopTime=stop_s))
         self._guarded("fmi2EnterInitializationMode", self._fmu.enterInitializationMode)
-        self.set_values(parameters, "fmi2Set* (start values)")
+        self.set_values(parameters, "start values")
         self._guarded("fmi2ExitInitializationMode", self._fmu.exitInitializationMode)
         self._state = "stepping"
 
     def bind(self, port: Port) -> None:
         port.bind(self._component, self._getters[port.fmi_type], self._setters[port.fmi_type])
 
-    def set_values(self, values: Mapping[str, Value], call: str = "fmi2Set*") -> None:
+    def set_values(self, values: Mapping[str, Value], why: str = "") -> None:  # noqa: ARG002
         """Set variables by name (set-up and scheduled events only: resolves names)."""
         for kind, port in self.port(list(values)).items():
             for i, name in enumerate(port.names):

@@ -101,7 +101,7 @@ class Fmu3Slave(FmiPorts, FmiStatusMapping, Slave):
         self.time_s = start_s
         self._guarded("fmi3EnterInitializationMode",
                       lambda: self._fmu.enterInitializationMode(startTime=start_s, stopTime=stop_s))
-        self.set_values(parameters, "fmi3Set* (start values)")
+        self.set_values(parameters, "start values")
         self._guarded("fmi3ExitInitializationMode", self._fmu.exitInitializationMode)
         self._state = "stepping"
 
@@ -109,7 +109,7 @@ class Fmu3Slave(FmiPorts, FmiStatusMapping, Slave):
         port.bind(self._instance, self._getters[port.fmi_type], self._setters[port.fmi_type],
                   ctypes.c_size_t(port.count))
 
-    def set_values(self, values: Mapping[str, Value], call: str = "fmi3Set*") -> None:  # noqa: ARG002
+    def set_values(self, values: Mapping[str, Value], why: str = "") -> None:  # noqa: ARG002
         """Set variables by name (set-up and scheduled events only: resolves names)."""
         for fmi_type, port in self.port(list(values)).items():
             for i, name in enumerate(port.names):

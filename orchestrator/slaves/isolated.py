@@ -194,10 +194,10 @@ class IsolatedSlave(Slave):
             ports[fmi_type] = port
         return ports
 
-    def set_values(self, values: Mapping[str, Value], call: str = "fmi2Set*") -> None:
+    def set_values(self, values: Mapping[str, Value], why: str = "") -> None:
         self._fresh = False
-        call = call.replace("fmi2Set*", self._calls["set_values"], 1)  # the FMU's own version's name, for errors
-        self._call("set_values", dict(values), call, name=call)
+        call = self._calls["set_values"]  # fmi2Set* or fmi3Set*, for errors
+        self._call("set_values", dict(values), why, name=f"{call} ({why})" if why else call)
 
     def get_values(self, names: Sequence[str]) -> dict[str, Value]:
         return self._call("get_values", list(names))

@@ -107,8 +107,8 @@ class MockSlave(Slave):
     def port(self, names: Sequence[str], *, every_step: bool = False) -> dict[str, Port]:  # noqa: ARG002
         return ports_by_kind(self.variables, names)
 
-    def set_values(self, values: Mapping[str, Value], call: str = "fmi2Set*") -> None:
-        self.calls.append((call, self.time_s))
+    def set_values(self, values: Mapping[str, Value], why: str = "") -> None:
+        self.calls.append((f"fmi2Set* ({why})" if why else "fmi2Set*", self.time_s))
         self.values.update(values)
 
     # ------------------------------------------------------------------ the stepping loop

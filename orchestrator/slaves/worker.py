@@ -184,8 +184,8 @@ class _Worker:
             if port.kind == "String":
                 self.every_step_strings.append(port)
 
-    def call_set_values(self, values, call: str) -> None:
-        self.slave.set_values(values, call)
+    def call_set_values(self, values, why: str) -> None:
+        self.slave.set_values(values, why)
 
     def call_get_values(self, names) -> dict:
         return self.slave.get_values(names)

@@ -574,8 +574,7 @@ def test_an_isolated_fmi3_slave_names_the_fmi3_calls_when_its_worker_dies(native
 
 
 def test_an_isolated_fmi3_slave_names_an_events_set_in_fmi3_terms(native_fmu3, tmp_path):
-    """The master's events name their call "fmi2Set* (scheduled event)"; a worker of an FMI 3.0 FMU that has
-    died by then says fmi3Set*."""
+    """An event's set, to the worker of an FMI 3.0 FMU that has died by then, is named fmi3Set*."""
     slave = IsolatedSlave(load_scenario(_native_alone(native_fmu3, tmp_path)).fmus["n"])
     try:
         slave.instantiate()
@@ -584,7 +583,7 @@ def test_an_isolated_fmi3_slave_names_an_events_set_in_fmi3_terms(native_fmu3, t
         os.kill(pid, signal.SIGKILL)
         _wait_until(lambda: _gone(pid), timeout_s=10)
         with pytest.raises(FmuProcessError) as caught:
-            slave.set_values({"steps": 5}, "fmi2Set* (scheduled event)")
+            slave.set_values({"steps": 5}, "scheduled event")
     finally:
         slave.shutdown()
     assert caught.value.call == "fmi3Set* (scheduled event)"
