@@ -15,6 +15,7 @@ from spacecosim_fmukit import Var, Variables
 from spacecosim_helio import FlybyTrajectory, Phase
 from spacecosim_helio.constants import AU_KM, DAY_S
 from spacecosim_helio.dates import DateFormatError, utc_to_tt_jd
+from spacecosim_twobody.vectors import norm3
 
 Parameter, Output = Var.parameter, Var.output
 # The default trajectory: the EVE 2010 member chosen with `spacecosim flyby-search` (docs/trajectories.md).
@@ -111,11 +112,11 @@ class SpacecosimHelio(Fmi2Slave):
         t = self._trajectory
         jd = self._epoch_jd + time_s / DAY_S
         r_km, v_km_per_s = t.state_at(jd)
-        distance = float((r_km @ r_km) ** 0.5)
+        distance = norm3(r_km)
         self.x_au, self.y_au, self.z_au = (float(c) / AU_KM for c in r_km)
         self.vx_km_per_s, self.vy_km_per_s, self.vz_km_per_s = (float(c) for c in v_km_per_s)
         self.solar_distance_au = distance / AU_KM
-        self.speed_km_per_s = float((v_km_per_s @ v_km_per_s) ** 0.5)
+        self.speed_km_per_s = norm3(v_km_per_s)
         self.mission_day = t.mission_day(jd)
         candidates = [(self.solar_distance_au, self.mission_day)]
         if previous_time_s is not None:

@@ -22,6 +22,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .vectors import dot3, norm3, norms
+
 _MAX_ITERATIONS = 60
 _RELATIVE_TOLERANCE = 1e-12  # on χ: ≈ 1e-4 s of flight at 1 AU, far above round-off
 _SERIES_BELOW = 1e-3  # |z| below which the Stumpff functions are their Taylor series
@@ -125,9 +127,9 @@ class KeplerOrbit:
         self._r0_list = self.r0.tolist()
         self._v0_list = self.v0.tolist()
         self._sqrt_mu = math.sqrt(mu)
-        self._r0n = float(np.linalg.norm(self.r0))
-        self._rv0 = float(self.r0 @ self.v0)
-        self._alpha = 2.0 / self._r0n - float(self.v0 @ self.v0) / mu  # 1/a
+        self._r0n = norm3(self._r0_list)
+        self._rv0 = dot3(self._r0_list, self._v0_list)
+        self._alpha = 2.0 / self._r0n - dot3(self._v0_list, self._v0_list) / mu  # 1/a
         self._sigma0 = self._r0n * (self._rv0 / self._r0n) / self._sqrt_mu  # r0·vr0/√μ
 
     def state_after(self, dt_s: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -176,7 +178,7 @@ class KeplerOrbit:
             r_vec = np.array([f * x + g * y for x, y in zip(self._r0_list, self._v0_list, strict=True)])
         else:
             r_vec = f[:, None] * self.r0 + g[:, None] * self.v0
-        rn = np.sqrt(np.add.reduce(r_vec * r_vec, axis=-1))  # np.linalg.norm(r_vec, axis=-1), without its checks
+        rn = norms(r_vec)
         fdot = sqrt_mu / (rn * r0n) * (z * s - 1.0) * chi
         gdot = 1.0 - chi2 / rn * c
         if scalar:

@@ -25,6 +25,7 @@ import warnings
 import erfa
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from spacecosim_twobody.vectors import rotate
 
 from .constants import AU_KM, AU_PER_DAY_IN_KM_PER_S, planet
 
@@ -38,8 +39,8 @@ ICRS_TO_ECLIPJ2000: NDArray[np.float64] = np.asarray(erfa.ecm06(J2000_JD, 0.0), 
 
 
 def _to_ecliptic(p_au: NDArray, v_au_per_day: NDArray) -> tuple[NDArray, NDArray]:
-    r_km = np.asarray(p_au) @ ICRS_TO_ECLIPJ2000.T * AU_KM
-    v_km_per_s = np.asarray(v_au_per_day) @ ICRS_TO_ECLIPJ2000.T * AU_PER_DAY_IN_KM_PER_S
+    r_km = rotate(ICRS_TO_ECLIPJ2000, p_au) * AU_KM
+    v_km_per_s = rotate(ICRS_TO_ECLIPJ2000, v_au_per_day) * AU_PER_DAY_IN_KM_PER_S
     return r_km, v_km_per_s
 
 

@@ -16,13 +16,14 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
+from spacecosim_twobody.vectors import dots, norms
 
 
 def turn_angle_rad(vinf_in_km_per_s: ArrayLike, vinf_out_km_per_s: ArrayLike) -> NDArray[np.float64]:
     """Angle between the incoming and outgoing v∞ vectors [rad] (along the last axis)."""
     a = np.asarray(vinf_in_km_per_s, dtype=float)
     b = np.asarray(vinf_out_km_per_s, dtype=float)
-    cos = np.sum(a * b, axis=-1) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1))
+    cos = dots(a, b) / (norms(a) * norms(b))
     return np.arccos(np.clip(cos, -1.0, 1.0))
 
 

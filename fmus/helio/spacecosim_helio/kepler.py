@@ -12,18 +12,19 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from spacecosim_twobody import propagate
+from spacecosim_twobody.vectors import cross3, crosses, dot3, dots, norm3, norms
 
 
 def specific_energy(r_km: ArrayLike, v_km_per_s: ArrayLike, mu_km3_per_s2: float) -> NDArray[np.float64]:
     """Specific orbital energy v²/2 − μ/r [km^2/s^2] (along the last axis)."""
     r = np.asarray(r_km, dtype=float)
     v = np.asarray(v_km_per_s, dtype=float)
-    return 0.5 * np.sum(v * v, axis=-1) - mu_km3_per_s2 / np.linalg.norm(r, axis=-1)
+    return 0.5 * dots(v, v) - mu_km3_per_s2 / norms(r)
 
 
 def angular_momentum(r_km: ArrayLike, v_km_per_s: ArrayLike) -> NDArray[np.float64]:
     """Specific angular momentum vector r × v [km^2/s]."""
-    return np.cross(np.asarray(r_km, dtype=float), np.asarray(v_km_per_s, dtype=float))
+    return crosses(r_km, v_km_per_s)
 
 
 @dataclass(frozen=True)
@@ -52,16 +53,16 @@ def next_periapsis(r_km: ArrayLike, v_km_per_s: ArrayLike, mu_km3_per_s2: float)
     """Closed-form radius and time of the next periapsis passage after the state (``r_km``, ``v_km_per_s``)."""
     r = np.asarray(r_km, dtype=float)
     v = np.asarray(v_km_per_s, dtype=float)
-    rn = float(np.linalg.norm(r))
-    h = np.cross(r, v)
-    p = float(h @ h) / mu_km3_per_s2
-    e_vec = np.cross(v, h) / mu_km3_per_s2 - r / rn
-    e = float(np.linalg.norm(e_vec))
+    rn = norm3(r)
+    h = cross3(r, v)
+    p = dot3(h, h) / mu_km3_per_s2
+    e_vec = cross3(v, h) / mu_km3_per_s2 - r / rn
+    e = norm3(e_vec)
     rp = p / (1.0 + e)
     if e < 1e-10:  # circular: every point is a periapsis
         return Periapsis(rp, 0.0, e, 2 * math.pi * math.sqrt(rn**3 / mu_km3_per_s2))
-    cos_nu = float(np.clip(e_vec @ r / (e * rn), -1.0, 1.0))
-    nu = math.acos(cos_nu) if float(r @ v) >= 0 else -math.acos(cos_nu)  # true anomaly in (−π, π]
+    cos_nu = max(-1.0, min(1.0, dot3(e_vec, r) / (e * rn)))
+    nu = math.acos(cos_nu) if dot3(r, v) >= 0 else -math.acos(cos_nu)  # true anomaly in (−π, π]
     if e < 1.0:
         a = p / (1.0 - e * e)
         n = math.sqrt(mu_km3_per_s2 / a**3)
@@ -91,7 +92,7 @@ def min_distance_on_interval(r0_km: ArrayLike, v0_km_per_s: ArrayLike, mu_km3_pe
     if t_to_s < t_from_s:
         raise ValueError("interval ends before it starts")
     (ra, va), (rb, _) = (propagate(r0_km, v0_km_per_s, t, mu_km3_per_s2) for t in (t_from_s, t_to_s))
-    best = min((float(np.linalg.norm(ra)), t_from_s), (float(np.linalg.norm(rb)), t_to_s))
+    best = min((norm3(ra), t_from_s), (norm3(rb), t_to_s))
     peri = next_periapsis(ra, va, mu_km3_per_s2)
     if t_from_s + peri.time_to_s <= t_to_s and peri.radius_km < best[0]:
         best = (peri.radius_km, t_from_s + peri.time_to_s)
@@ -122,16 +123,16 @@ def arc_min_distance(r1_km: ArrayLike, v1_km_per_s: ArrayLike, r2_km: ArrayLike,
     r1 = np.asarray(r1_km, dtype=float)
     v1 = np.asarray(v1_km_per_s, dtype=float)
     tof = np.asarray(tof_s, dtype=float)
-    r1n = np.linalg.norm(r1, axis=-1)
-    r2n = np.linalg.norm(np.asarray(r2_km, dtype=float), axis=-1)
-    h = np.cross(r1, v1)
-    p = np.sum(h * h, axis=-1) / mu_km3_per_s2
-    e_vec = np.cross(v1, h) / mu_km3_per_s2 - r1 / r1n[..., None]
-    e = np.linalg.norm(e_vec, axis=-1)
+    r1n = norms(r1)
+    r2n = norms(r2_km)
+    h = crosses(r1, v1)
+    p = dots(h, h) / mu_km3_per_s2
+    e_vec = crosses(v1, h) / mu_km3_per_s2 - r1 / r1n[..., None]
+    e = norms(e_vec)
     rp = p / (1.0 + e)
     with np.errstate(invalid="ignore", divide="ignore"):
-        cos_nu = np.clip(np.sum(e_vec * r1, axis=-1) / (e * r1n), -1.0, 1.0)
-        nu = np.where(np.sum(r1 * v1, axis=-1) >= 0, np.arccos(cos_nu), -np.arccos(cos_nu))
+        cos_nu = np.clip(dots(e_vec, r1) / (e * r1n), -1.0, 1.0)
+        nu = np.where(dots(r1, v1) >= 0, np.arccos(cos_nu), -np.arccos(cos_nu))
         a = p / (1.0 - e * e)
         ell = e < 1.0
         n = np.sqrt(mu_km3_per_s2 / np.abs(a) ** 3)

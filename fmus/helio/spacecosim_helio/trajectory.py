@@ -22,6 +22,7 @@ from enum import IntEnum
 import numpy as np
 from numpy.typing import NDArray
 from spacecosim_twobody import propagate
+from spacecosim_twobody.vectors import dot3, norm3
 
 from .constants import AU_KM, DAY_S, EARTH, FLYBY_PLANETS, GM_SUN_KM3_PER_S2, Planet, planet, spe_scale_factor
 from .dates import tt_jd_to_utc
@@ -194,18 +195,18 @@ class FlybyTrajectory:
     def c3_km2_per_s2(self) -> float:
         """Departure energy C3 = |v∞ departure|² [km^2/s^2]."""
         v = self.vinf_departure_km_per_s
-        return float(v @ v)
+        return dot3(v, v)
 
     def flyby_periapsis_km(self) -> float:
         """Periapsis radius of the flyby that makes the turn between v∞ in and v∞ out [km]."""
-        vin, vout = (float(np.linalg.norm(v)) for v in (self.vinf_in_km_per_s, self.vinf_out_km_per_s))
+        vin, vout = (norm3(v) for v in (self.vinf_in_km_per_s, self.vinf_out_km_per_s))
         turn = float(turn_angle_rad(self.vinf_in_km_per_s, self.vinf_out_km_per_s))
         return periapsis_radius_km(vin, vout, turn, self.planet.gm_km3_per_s2)
 
     @property
     def flyby_half_width_days(self) -> float:
         """Half-width of the flyby phase: sphere-of-influence radius / mean |v∞| [day]."""
-        vinf = 0.5 * (np.linalg.norm(self.vinf_in_km_per_s) + np.linalg.norm(self.vinf_out_km_per_s))
+        vinf = 0.5 * (norm3(self.vinf_in_km_per_s) + norm3(self.vinf_out_km_per_s))
         return soi_crossing_half_time_s(self.planet.soi_radius_km, float(vinf)) / DAY_S
 
     # --- state at a date --------------------------------------------------------------------------------
@@ -253,7 +254,7 @@ class FlybyTrajectory:
 
     def summary(self, min_flyby_altitude_km: float = 300.0) -> TrajectorySummary:
         """The figures of merit; ``min_flyby_altitude_km`` sets the reported maximum turn angle."""
-        vin, vout = (float(np.linalg.norm(v)) for v in (self.vinf_in_km_per_s, self.vinf_out_km_per_s))
+        vin, vout = (norm3(v) for v in (self.vinf_in_km_per_s, self.vinf_out_km_per_s))
         r_min_km, jd_min = self.min_solar_distance_km()
         r_min_au = r_min_km / AU_KM
         rp_min = self.planet.radius_km + min_flyby_altitude_km
@@ -273,7 +274,7 @@ class FlybyTrajectory:
             turn_angle_deg=math.degrees(float(turn_angle_rad(self.vinf_in_km_per_s, self.vinf_out_km_per_s))),
             max_turn_angle_deg=math.degrees(float(max_turn_angle_rad(vin, vout, rp_min, self.planet.gm_km3_per_s2))),
             flyby_altitude_km=self.flyby_periapsis_km() - self.planet.radius_km,
-            vinf_return_km_per_s=float(np.linalg.norm(self.vinf_return_km_per_s)),
+            vinf_return_km_per_s=norm3(self.vinf_return_km_per_s),
             r_min_au=r_min_au,
             r_min_mission_day=jd_min - self.departure_tt_jd,
             r_min_utc=tt_jd_to_utc(jd_min),

@@ -23,13 +23,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.integrate import DOP853
 from scipy.optimize import brentq
 from spacecosim_atmosphere import density_kg_per_m3
 from spacecosim_twobody import EARTH_RADIUS_M, MU_EARTH_M3_PER_S2
+from spacecosim_twobody.vectors import cross3, dot3, norm3
 
+from .dop853 import Dop853
 from .parameters import TetherParameterError
-from .resumable import resume_dop853, solver_state
 
 ENTRY_INTERFACE_ALTITUDE_M = 120e3
 """Conventional entry-interface altitude [m] (400 000 ft for the Space Shuttle, ~122 km)."""
@@ -83,10 +83,6 @@ class EntryVehicle:
                 raise TetherParameterError(name, value, reason)
 
 
-def _norm(x: Sequence[float]) -> float:
-    return math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
-
-
 def perigee_radius_m(position_m: Sequence[float], velocity_m_per_s: Sequence[float],
                      mu_m3_per_s2: float = MU_EARTH_M3_PER_S2) -> float:
     """Radius of perigee [m] of the osculating Kepler orbit of a state (any conic).
@@ -98,9 +94,9 @@ def perigee_radius_m(position_m: Sequence[float], velocity_m_per_s: Sequence[flo
     """
     r = np.asarray(position_m, dtype=float)
     v = np.asarray(velocity_m_per_s, dtype=float)
-    h = np.cross(r, v)
-    e = np.cross(v, h) / mu_m3_per_s2 - r / np.linalg.norm(r)
-    return float(h @ h / (mu_m3_per_s2 * (1.0 + np.linalg.norm(e))))
+    h = cross3(r, v)
+    e = cross3(v, h) / mu_m3_per_s2 - r / norm3(r)
+    return dot3(h, h) / (mu_m3_per_s2 * (1.0 + norm3(e)))
 
 
 def perigee_enters_atmosphere(position_m: Sequence[float], velocity_m_per_s: Sequence[float],
@@ -123,7 +119,7 @@ def perigee_enters_atmosphere(position_m: Sequence[float], velocity_m_per_s: Seq
         the release does not enter: there is no entry heating to compute (never invent one).
     """
     interface_radius = earth_radius_m + interface_altitude_m
-    if _norm(position_m) < interface_radius:
+    if norm3(position_m) < interface_radius:
         return True
     return perigee_radius_m(position_m, velocity_m_per_s, mu_m3_per_s2) < interface_radius
 
@@ -132,10 +128,10 @@ def flight_path_angle_rad(position_m: Sequence[float], velocity_m_per_s: Sequenc
     """Flight-path angle γ [rad] of the velocity above the local horizontal (negative when descending)."""
     r, v = position_m, velocity_m_per_s
     rv = r[0] * v[0] + r[1] * v[1] + r[2] * v[2]
-    speed = _norm(v)
+    speed = norm3(v)
     if speed == 0.0:
         return 0.0
-    return math.asin(max(-1.0, min(1.0, rv / (_norm(r) * speed))))
+    return math.asin(max(-1.0, min(1.0, rv / (norm3(r) * speed))))
 
 
 class EntryFlight:
@@ -177,7 +173,7 @@ class EntryFlight:
         y0 = np.concatenate([np.asarray(position_m, dtype=float), np.asarray(velocity_m_per_s, dtype=float)])
         if y0.shape != (6,) or not np.all(np.isfinite(y0)):
             raise ValueError("position_m and velocity_m_per_s must be finite 3-vectors")
-        if not _norm(y0[:3]) > 0.0:
+        if not norm3(y0[:3]) > 0.0:
             raise ValueError("position_m must not be the Earth's centre")
         if not end_speed_m_per_s >= 0.0:
             raise ValueError(f"end_speed_m_per_s must be >= 0, got {end_speed_m_per_s!r}")
@@ -190,7 +186,7 @@ class EntryFlight:
         bank = math.radians(self.vehicle.bank_angle_deg)
         self._lift_up = self.vehicle.lift_to_drag * math.cos(bank)
         self._lift_side = self.vehicle.lift_to_drag * math.sin(bank)
-        self._solver = DOP853(self._rhs, float(t0_s), y0, t_bound=np.inf, rtol=rtol,
+        self._solver = Dop853(self._rhs, float(t0_s), y0, t_bound=math.inf, rtol=rtol,
                               atol=np.array([1e-3, 1e-3, 1e-3, 1e-6, 1e-6, 1e-6]))
         self._dense = None
         self._event_s: float | None = None
@@ -201,15 +197,13 @@ class EntryFlight:
 
     # -- state (pickle, copy.deepcopy) -----------------------------------------------------------------------------
     def __getstate__(self) -> dict[str, object]:
-        """The flight's complete state, the solver as plain data (:func:`~spacecosim_tether.resumable.solver_state`):
+        """The flight's complete state (the solver without its right-hand side, :class:`~.dop853.Dop853`):
         the state at ``time_s``, the last step's interpolant, the located end of entry."""
-        state = self.__dict__.copy()
-        state["_solver"] = solver_state(self._solver)
-        return state
+        return self.__dict__.copy()
 
     def __setstate__(self, state: dict[str, object]) -> None:
         self.__dict__.update(state)
-        self._solver = resume_dop853(self._rhs, self._solver)
+        self._solver.fun = self._rhs
 
     # -- physics ---------------------------------------------------------------------------------------------
     @staticmethod
@@ -251,19 +245,19 @@ class EntryFlight:
 
     def _end_margin(self, y: Sequence[float]) -> float:
         """min(speed − end speed, altitude − end altitude): the end condition is met when it is <= 0."""
-        altitude = _norm(y[:3]) - self.earth_radius_m
-        return min(_norm(y[3:6]) - self.end_speed_m_per_s, altitude - self.end_altitude_m)
+        altitude = norm3(y[:3]) - self.earth_radius_m
+        return min(norm3(y[3:6]) - self.end_speed_m_per_s, altitude - self.end_altitude_m)
 
     # -- state -----------------------------------------------------------------------------------------------
     def _set_state(self, t: float, y: NDArray[np.float64]) -> None:
         self.time_s = t
         self.position_m = np.array(y[:3])
         self.velocity_m_per_s = np.array(y[3:6])
-        self.altitude_m = float(_norm(y[:3]) - self.earth_radius_m)
-        self.speed_m_per_s = float(_norm(y[3:6]))
+        self.altitude_m = float(norm3(y[:3]) - self.earth_radius_m)
+        self.speed_m_per_s = float(norm3(y[3:6]))
         self.flight_path_angle_rad = flight_path_angle_rad(y[:3], y[3:6])
         # The magnitude of the aerodynamic (drag + lift) acceleration: the sensed deceleration [m/s²].
-        self.deceleration_m_per_s2 = float(_norm(self._aero(y)))
+        self.deceleration_m_per_s2 = float(norm3(self._aero(y)))
 
     def advance(self, t_end_s: float) -> None:
         """Integrate to ``t_end_s`` [s], or to the end of entry if that comes first (then the state freezes).

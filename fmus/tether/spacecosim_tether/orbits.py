@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from spacecosim_twobody import EARTH_RADIUS_M, MU_EARTH_M3_PER_S2, KeplerOrbit
+from spacecosim_twobody.vectors import cross3, dot3, norm3
 
 
 @dataclass(frozen=True)
@@ -72,12 +73,13 @@ def elements_from_vectors(position_m: Sequence[float], velocity_m_per_s: Sequenc
     """
     r = np.asarray(position_m, dtype=float)
     v = np.asarray(velocity_m_per_s, dtype=float)
-    rn = float(np.linalg.norm(r))
-    v2 = float(v @ v)
-    rv = float(r @ v)
+    rn = norm3(r)
+    v2 = dot3(v, v)
+    rv = dot3(r, v)
     e_vec = ((v2 - mu_m3_per_s2 / rn) * r - rv * v) / mu_m3_per_s2
-    e = float(np.linalg.norm(e_vec))
-    h2 = float(np.sum(np.cross(r, v) ** 2))
+    e = norm3(e_vec)
+    h = cross3(r, v)
+    h2 = dot3(h, h)
     inv_a = 2.0 / rn - v2 / mu_m3_per_s2
     a = math.inf if inv_a == 0.0 else 1.0 / inv_a
     rp = h2 / (mu_m3_per_s2 * (1.0 + e))
@@ -115,9 +117,8 @@ def time_from_perigee_s(true_anomaly_rad: float, perigee_radius_m: float, eccent
 
 def flight_path_angle_rad(position_m: NDArray[np.float64], velocity_m_per_s: NDArray[np.float64]) -> float:
     """Flight-path angle γ [rad] of the velocity above the local horizontal (asin(r·v/(|r||v|)))."""
-    rv = float(position_m @ velocity_m_per_s)
-    return math.asin(max(-1.0, min(1.0, rv / (math.sqrt(float(position_m @ position_m))
-                                              * math.sqrt(float(velocity_m_per_s @ velocity_m_per_s))))))
+    rv = dot3(position_m, velocity_m_per_s)
+    return math.asin(max(-1.0, min(1.0, rv / (norm3(position_m) * norm3(velocity_m_per_s)))))
 
 
 class KeplerFlight:
@@ -156,8 +157,8 @@ class KeplerFlight:
         self.t_s = t
         self.position_m = r
         self.velocity_m_per_s = v
-        self.altitude_m = math.sqrt(float(r @ r)) - self._re
-        self.speed_m_per_s = math.sqrt(float(v @ v))
+        self.altitude_m = norm3(r) - self._re
+        self.speed_m_per_s = norm3(v)
         self.flight_path_angle_rad = flight_path_angle_rad(r, v)
 
     def advance(self, t_end_s: float) -> None:

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from spacecosim_twobody.vectors import norm3
 
 from .dynamics import state_floats as _floats
 from .eq13 import eq13_apsis_change_m
@@ -169,7 +170,7 @@ def release_result(params: TetherParameters, time_s: float, y: Sequence[float], 
         unstretched_length_m=unstretched_length_m, tether_length_at_release_m=length, delta=delta,
         rlv_position_m=p1, rlv_velocity_m_per_s=v1, payload_position_m=p2, payload_velocity_m_per_s=v2,
         rlv_orbit=o1, payload_orbit=o2, rlv_perigee_altitude_m=o1.perigee_altitude_m(re),
-        payload_release_altitude_m=float(np.linalg.norm(p2)) - re,
+        payload_release_altitude_m=norm3(p2) - re,
         payload_perigee_altitude_m=o2.perigee_altitude_m(re), payload_apogee_altitude_m=o2.apogee_altitude_m(re),
         max_tension_N=max_tension_N, rlv_perigee_drop_m=params.perigee_radius_m - o1.perigee_radius_m,
         eq13_rlv_perigee_drop_m=eq13_apsis_change_m(1, r1, delta, params.start_eccentricity),

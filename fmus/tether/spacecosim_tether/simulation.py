@@ -1,6 +1,6 @@
 """The stepper that the FMU drives, and the one-call case runner.
 
-:class:`TetherSimulation` integrates Eq. (1) with one scipy ``DOP853`` solver object per physical phase and
+:class:`TetherSimulation` integrates Eq. (1) with one DOP853 solver (:mod:`.dop853`) per physical phase and
 serves states at any requested time from the solver's dense output, so that communication points never restart
 or perturb the integration.
 
@@ -46,15 +46,15 @@ from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.integrate import DOP853
 from scipy.optimize import brentq
+from spacecosim_twobody.vectors import norm3
 
+from .dop853 import Dop853
 from .dynamics import IB, IBD, ITH, eq1_rhs, tension_N
 from .invariants import angular_momentum_m2_per_s, specific_energy_J_per_kg
 from .orbits import KeplerFlight
 from .parameters import TetherParameters
 from .release import ReleaseResult, release_result
-from .resumable import resume_dop853, solver_state
 
 RTOL = 1e-10
 """Relative tolerance of DOP853 (docs/tether.md, "Numerics")."""
@@ -181,7 +181,7 @@ class TetherSimulation:
             self._switch_s = t + self._law.switch_time_s
         self._phase = phase
         t_bound = self._switch_s if phase == 1 else math.inf
-        self._solver = DOP853(self._rhs(phase), t, y, t_bound, rtol=self._rtol, atol=self._atol)
+        self._solver = Dop853(self._rhs(phase), t, y, t_bound, rtol=self._rtol, atol=self._atol)
         self._y_old = np.asarray(y, dtype=float).copy()
         self._g_old = self._g(phase, t, self._y_old)
         self._peaks.append((t, tension_N(y[8], self._l0(phase, t)[0], p.tether_stiffness_EA_N)))
@@ -201,18 +201,15 @@ class TetherSimulation:
 
     # State (pickle, copy.deepcopy): everything the next steps depend on --------------------------------------
     def __getstate__(self) -> dict[str, object]:
-        """The stepper's complete state, the solver as plain data (:func:`~spacecosim_tether.resumable.solver_state`):
+        """The stepper's complete state (the solver without its right-hand side, :class:`~.dop853.Dop853`):
         served and integrated times, phase, cached steps with their interpolants, pending release candidates and
         decision, peak-tension trackers, the cut and both flights."""
-        state = self.__dict__.copy()
-        if self._solver is not None:
-            state["_solver"] = solver_state(self._solver)
-        return state
+        return self.__dict__.copy()
 
     def __setstate__(self, state: dict[str, object]) -> None:
         self.__dict__.update(state)
         if self._solver is not None:
-            self._solver = resume_dop853(self._rhs(self._phase), self._solver)
+            self._solver.fun = self._rhs(self._phase)
 
     def _g(self, phase: int, t: float, y: NDArray[np.float64]) -> float:
         l0, l0d = self._l0(phase, t)
@@ -233,7 +230,7 @@ class TetherSimulation:
         self.n_steps += 1
         t_lo, t_hi = solver.t_old, solver.t
         interp = solver.dense_output()
-        self.n_rhs += solver.nfev - nfev + 3
+        self.n_rhs += solver.nfev - nfev
         y_new = solver.y
         phase = self._phase
         next_phase = None
@@ -405,7 +402,7 @@ class TetherSimulation:
             return float(self.state[0]) - p.earth_radius_m
         m1, m2 = p.rlv_mass_kg, p.payload_mass_kg
         c = (m1 * self.rlv.position_m + m2 * self.payload.position_m) / (m1 + m2)
-        return float(np.linalg.norm(c)) - p.earth_radius_m
+        return norm3(c) - p.earth_radius_m
 
     def angular_momentum_m2_per_s(self) -> float:
         """System angular momentum per unit mass h [m²/s] (held at the cut after release)."""
