@@ -71,7 +71,7 @@ DEFAULT_ISOLATION = "process"
 SIMULATION_KEYS = {"name", "epoch", "start", "stop", "stop_when", "step", "algorithm", "description", "on_nonfinite",
                    "step_control", "event_tolerance", "isolation", "step_timeout"}
 STEP_CONTROL_KEYS = {"error_test", "tolerance", "absolute_tolerance", "min_step", "max_step", "log_rejected",
-                     "signals"}
+                     "signals", "peak_tolerance"}
 ERROR_TESTS = ("step-doubling", "bounded-difference")  # orchestrator/stepcontrol.py
 DEFAULT_EVENT_TOLERANCE_NS = 1_000_000  # 1 ms: events located to this with step control
 ON_NONFINITE = ("warn", "stop", "ignore")  # what a NaN or infinite output does to a run
@@ -215,6 +215,7 @@ class StepControl:
     log_rejected: bool = False  # an /events debug line for every rejected step
     signals: tuple[str, ...] = ()  # glob patterns of Real outputs the error test measures (see error_test)
     error_test: str = "step-doubling"  # or "bounded-difference" (ERROR_TESTS)
+    peak_tolerance: float | None = None  # bounded difference: relative bound on a sampled extremum's shortfall [1]
 
 
 @dataclass(frozen=True)
@@ -539,10 +540,19 @@ class _Checker:
             self.problem(f"{prefix}error_test", f"must be one of {', '.join(map(repr, ERROR_TESTS))}, "
                          f"got {show(error_test)}")
             return None
+        peak = spec.get("peak_tolerance")
+        if peak is not None:
+            if isinstance(peak, bool) or not isinstance(peak, int | float) or not 0 < peak < 1:
+                self.problem(f"{prefix}peak_tolerance", f"must be a relative tolerance in (0, 1), got {show(peak)}")
+                return None
+            if error_test != "bounded-difference":
+                self.problem(f"{prefix}peak_tolerance",
+                             f"needs error_test = \"bounded-difference\", got {show(error_test)}")
+                return None
         if None in (tolerance, absolute, low, high):
             return None
         return StepControl(float(tolerance), float(absolute), low, high, bool(log_rejected), tuple(signals),
-                           error_test)
+                           error_test, None if peak is None else float(peak))
 
     def name(self, value: Any, key: str) -> str | None:
         """The scenario name: it names the default log file ``<name>-<UTC stamp>.mcap``."""

@@ -31,6 +31,19 @@ the same numbers, at the cost of re-stepping on a rejection (rare) instead of sa
 save pickles every FMU's whole state). A run with events saves at every step: an event's values, set
 between two steps, are not re-applied by re-stepping.
 
+**Peaks** (bounded difference with ``peak_tolerance``): a signal sampled at the communication points misses
+the top of a peak that falls between two of them by up to |ÿ|·h²/8 (the largest gap between a parabola of
+curvature ÿ and its chord of length h; e.g. Dahlquist & Björck, *Numerical Methods*, §4.2, the error of linear
+interpolation), and bounding the change per step does not bound it: near the peak the signal hardly changes,
+so the steps grow. With ``peak_tolerance`` the curvature is estimated by the second divided difference of the
+last two accepted steps and the new one, ÿ ≈ 2(ẏ₁ − ẏ₀)/(h₀ + h₁) with ẏ the mean slopes, and the step must
+also keep |ÿ|·h²/8 within ``peak_tolerance·max(|y(t)|, |y(t + h)|, absolute_tolerance/tolerance)``: the
+sampled peak (its largest sample) is then within ``peak_tolerance`` of the continuous one, relative, to leading
+order and wherever the steps fall, for every peak above absolute_tolerance/tolerance (the size at which the
+change test's absolute and relative parts are equal: the signal's "small"; below it the bound is absolute).
+This error grows as h², so its square root enters e beside the change (next step h·0.9/√e_peak). The first step
+after the start, and after a located event, has no previous step and is judged by its change alone.
+
 **Events** (``stop_when``): when the flag is true at the end of an accepted step [t, t + h] but was false at t,
 the step is rolled back and the first time the flag is true is bracketed by bisection (each trial from the
 state at t) until the bracket is narrower than ``event_tolerance``; the run then steps to the bracket's upper
@@ -99,6 +112,11 @@ class AdaptiveStepper:
         measured = {(id(values), i): (values, i) for values, i in chosen}
         self.signals = list(measured.values())
         self._before = [0.0] * len(self.signals)  # the measured signals at the start of a step (bounded difference)
+        # peak_tolerance: the mean slopes of the last accepted step and of the trial one, and the last step [s]
+        self.peak_tolerance = control.peak_tolerance if self.bounded else None
+        self._slopes = [0.0] * len(self.signals)
+        self._trial_slopes = [0.0] * len(self.signals)
+        self._previous_h_s = 0.0  # 0: no previous accepted step to estimate the curvature with
         self.control = control
         self.h_ns = self.reference_ns = step_ns
         self.rejected = 0
@@ -144,7 +162,25 @@ class AdaptiveStepper:
             y1 = values[i]
             weight = control.absolute_tolerance + control.tolerance * max(abs(y0), abs(y1))
             change = max(change, abs(y1 - y0) / weight)
-        return alive, change
+        peak = self.peak_tolerance
+        if peak is None:
+            return alive, change
+        h_s, h0_s = h_ns / 1e9, self._previous_h_s
+        slopes, trial, curvature = self._slopes, self._trial_slopes, 0.0
+        small = control.absolute_tolerance / control.tolerance
+        for j, (y0, (values, i)) in enumerate(zip(before, self.signals, strict=True)):
+            y1 = values[i]
+            trial[j] = slope = (y1 - y0) / h_s
+            if h0_s > 0.0:
+                shortfall = abs(2.0 * (slope - slopes[j]) / (h0_s + h_s)) * h_s * h_s / 8.0
+                curvature = max(curvature, shortfall / (peak * max(abs(y0), abs(y1), small)))
+        return alive, max(change, curvature ** 0.5)
+
+    def _accepted(self, h_ns: int) -> None:
+        """Bounded difference with ``peak_tolerance``: the accepted step's slopes become the previous ones."""
+        if self.peak_tolerance is not None:
+            self._slopes, self._trial_slopes = self._trial_slopes, self._slopes
+            self._previous_h_s = h_ns / 1e9
 
     def advance(self, t_ns: int, limit_ns: int | None) -> tuple[bool, int]:
         """One accepted step from t (not beyond ``limit_ns``); returns (alive, its end t + h [ns]).
@@ -167,6 +203,7 @@ class AdaptiveStepper:
             if error <= 1.0 or h_ns <= control.min_step_ns or not alive:
                 if h_ns == proposed:  # a whole step (not one cut short by the limit): its error sets the next
                     self.h_ns = round(h_ns * min(GROWTH_MAX, max(SHRINK_MIN, factor)))
+                self._accepted(h_ns)
                 self.since_save.append((t_ns, t_ns + h_ns))
                 return alive, t_ns + h_ns
             self.rejected += 1
@@ -191,6 +228,7 @@ class AdaptiveStepper:
                 low = middle
         self._back()
         self.since_save.append((t_ns, high))
+        self._previous_h_s = 0.0  # the located step is no step of the error test's
         return self._to(t_ns, high), high
 
     def _back(self) -> None:

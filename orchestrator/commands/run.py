@@ -147,7 +147,8 @@ def validate_command(args: argparse.Namespace) -> int:
     if control is not None:
         measured = ", ".join(control.signals) or "the connected outputs"
         print(f"  step control: {control.error_test} on {measured} (tolerance {control.tolerance:g}, absolute "
-              f"{control.absolute_tolerance:g}), steps {control.min_step_ns / 1e9:g}–{control.max_step_ns / 1e9:g} s")
+              f"{control.absolute_tolerance:g}), steps {control.min_step_ns / 1e9:g}–{control.max_step_ns / 1e9:g} s"
+              + (f", sampled peaks within {control.peak_tolerance:g}" if control.peak_tolerance else ""))
     if sim.event_tolerance_ns is not None:
         print(f"  events and stop_when located by bisection to {sim.event_tolerance_ns / 1e9:g} s")
     for connection in scenario.connections:

@@ -160,6 +160,10 @@ def test_step_control_refuses_fmus_without_state_and_step_multiples(oscillator, 
     ("[simulation.step_control]\ntolerance = 1e-4\nbogus = 1\n", "simulation.step_control.bogus"),
     ("[simulation.step_control]\ntolerance = 1e-4\nerror_test = \"richardson\"\n",
      "simulation.step_control.error_test"),
+    ("[simulation.step_control]\ntolerance = 1e-4\npeak_tolerance = 1e-3\n",  # needs bounded difference
+     "simulation.step_control.peak_tolerance"),
+    ("[simulation.step_control]\ntolerance = 1e-4\nerror_test = \"bounded-difference\"\npeak_tolerance = 2\n",
+     "simulation.step_control.peak_tolerance"),
 ])
 def test_bad_step_control_is_a_problem_with_its_key(oscillator, text, key):
     with pytest.raises(ScenarioError) as caught:
@@ -247,13 +251,14 @@ def test_signals_add_downstream_outputs_to_the_error_test():
 # ----------------------------------------------------------------------------------------------- bounded difference
 
 
-def pulse_system():
-    """s.y: a Gaussian pulse of 1e5 at t = 5 s, width 0.5 s (a function of time alone, like a heat flux of a
-    trajectory that needs no input); k samples it at the communication points and keeps the largest sample."""
+def pulse_system(centre_s: float = 5.0):
+    """s.y: a Gaussian pulse of 1e5 at t = ``centre_s`` (5 s), width 0.5 s (a function of time alone, like a heat
+    flux of a trajectory that needs no input); k samples it at the communication points and keeps the largest
+    sample."""
     def keep_peak(t_s, h_s, v):
         v["peak"] = max(v["peak"], v["u"])
 
-    return {"s": MockSlave("s", outputs={"y": lambda t, v: 1e5 * math.exp(-(((t - 5.0) / 0.5) ** 2))}),
+    return {"s": MockSlave("s", outputs={"y": lambda t, v: 1e5 * math.exp(-(((t - centre_s) / 0.5) ** 2))}),
             "k": MockSlave("k", inputs={"u": 0.0}, state={"peak": 0.0}, outputs={"peak": lambda t, v: v["peak"]},
                            on_step=keep_peak)}
 
@@ -261,10 +266,11 @@ def pulse_system():
 PULSE_LINK = (Connection(SignalRef("s", "y"), SignalRef("k", "u")),)
 
 
-def pulse_run(error_test, tmp_path=None, *, tolerance=0.02):
-    slaves = pulse_system()
+def pulse_run(error_test, tmp_path=None, *, tolerance=0.02, peak_tolerance=None, centre_s=5.0):
+    slaves = pulse_system(centre_s)
     scenario = scenario_of(slaves, PULSE_LINK, step_s=0.1, stop_s=10.0)
-    control = StepControl(tolerance, 1.0, 1_000_000, 2 * NS, signals=("s.y",), error_test=error_test)
+    control = StepControl(tolerance, 1.0, 1_000_000, 2 * NS, signals=("s.y",), error_test=error_test,
+                          peak_tolerance=peak_tolerance)
     scenario = replace(scenario, simulation=replace(scenario.simulation, step_control=control))
     return scenario, run(scenario, slaves, None if tmp_path is None else tmp_path / "pulse.mcap")
 
@@ -287,6 +293,24 @@ def test_bounded_difference_bounds_every_accepted_change_where_step_doubling_see
     for (_, y0), (_, y1) in zip(samples, samples[1:], strict=False):
         assert abs(y1 - y0) <= 1.0 + 0.02 * max(abs(y0), abs(y1)), (y0, y1)
     assert 0.99e5 < bounded.outputs["k.peak"] <= 1e5
+
+
+@pytest.mark.parametrize("peak_tolerance", [1e-4, 3e-5])
+def test_peak_tolerance_bounds_the_sampled_peak_wherever_the_pulse_falls(peak_tolerance):
+    """The Gaussian's maximum is 1e5 (closed form). With the change bound alone the sampled peak falls short by
+    up to ~0.2 %, depending on where the steps fall against the pulse (its centre moved in 0.0137 s steps); with
+    ``peak_tolerance`` every sampled peak is within it of 1e5 (the |ÿ|h²/8 bound of stepcontrol.py, to
+    leading order: 1.5× its value allowed for the curvature estimate's lag), at a cost of ~1/√tolerance steps."""
+    shortfalls, plain = [], []
+    for k in range(6):
+        centre = 5.0 + 0.0137 * k
+        _, summary = pulse_run("bounded-difference", peak_tolerance=peak_tolerance, centre_s=centre)
+        shortfalls.append(1.0 - summary.outputs["k.peak"] / 1e5)
+        _, unbounded = pulse_run("bounded-difference", centre_s=centre)
+        plain.append(1.0 - unbounded.outputs["k.peak"] / 1e5)
+        assert summary.steps < 20 * unbounded.steps
+    assert max(plain) > 10 * peak_tolerance  # the change bound alone does not bound the peak
+    assert 0.0 <= min(shortfalls) and max(shortfalls) <= 1.5 * peak_tolerance, shortfalls
 
 
 def test_bounded_difference_rejected_steps_leave_no_trace(tmp_path):

@@ -1,0 +1,102 @@
+"""The shipped scenarios give bit-identical results whatever BLAS kernel and thread count the machine has.
+
+numpy's and scipy's OpenBLAS pick their kernel per CPU at load time; ``OPENBLAS_CORETYPE`` forces one. Each
+shipped scenario runs (shortened where a full run adds nothing the short one lacks: the demo to 24 000 s, past
+the cut at 2.5 orbits and into the first perigee passes below 120 km, where the entry flight, the TPS heating
+and the radiation dose all act) under the machine's default kernel with 2 BLAS threads and under at least two
+other kernels the CPU can run, with 1 and 2 threads. The summaries must be equal to the bit: every result
+path is free of BLAS (docs/architecture.md, "Portable numbers").
+
+A kernel counts only when OpenBLAS really runs it: each candidate is probed (threadpoolctl reports the
+kernel in use), since OpenBLAS falls back to another kernel for one the CPU lacks.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from functools import cache
+from pathlib import Path
+
+import pytest
+from helpers import REPO_ROOT
+
+CANDIDATE_KERNELS = ("Prescott", "Nehalem", "Sandybridge", "Haswell", "SkylakeX", "Zen", "Core2")
+"""x86-64 kernels from SSE3 to AVX-512 (and AMD's), tried in this order; the first three distinct ones run."""
+OTHER_KERNELS = 3
+
+SHORT_CASES = {
+    "table1_case": [],
+    "eve2010": [],
+    "eme2006": [],
+    "rlv_release_entry": ["simulation.stop=24000"],
+    "rlv_release_entry_adaptive": ["simulation.stop=24000"],
+}
+"""Every shipped scenario (test_every_shipped_scenario_is_covered keeps this complete) and its --set."""
+
+
+def _kernels_in_use(env: dict[str, str]) -> tuple[str, ...]:
+    code = ("import json, numpy, scipy.linalg, threadpoolctl;"
+            "print(json.dumps(sorted({i.get('architecture', '?') for i in threadpoolctl.threadpool_info()"
+            " if i.get('internal_api') == 'openblas'})))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    return tuple(json.loads(done.stdout)) if done.returncode == 0 else ()
+
+
+@cache
+def _variants() -> tuple[tuple[str, dict[str, str]], ...]:
+    """(label, environment) of the default and of each other kernel the CPU really runs, threads alternating."""
+    base = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE", "OPENBLAS_NUM_THREADS")}
+    default = _kernels_in_use(base)
+    found, seen = [("default kernel, 2 threads", {**base, "OPENBLAS_NUM_THREADS": "2"})], {default}
+    for kernel in CANDIDATE_KERNELS:
+        if len(found) > OTHER_KERNELS:
+            break
+        threads = "1" if len(found) % 2 else "2"
+        env = {**base, "OPENBLAS_CORETYPE": kernel, "OPENBLAS_NUM_THREADS": threads}
+        in_use = _kernels_in_use(env)
+        if in_use and in_use not in seen:
+            seen.add(in_use)
+            found.append((f"{kernel} ({'/'.join(in_use)}), {threads} thread(s)", env))
+    if len(found) > 1:  # the default kernel with one thread too
+        found.append(("default kernel, 1 thread", {**base, "OPENBLAS_NUM_THREADS": "1"}))
+    return tuple(found)
+
+
+def _summary(scenario: str, sets: list[str], env: dict[str, str], out: Path) -> dict:
+    args = [sys.executable, "-m", "orchestrator", "run", str(REPO_ROOT / "scenarios" / f"{scenario}.toml"),
+            "--no-record", "-q", "--summary-json", str(out)]
+    for text in sets:
+        args += ["--set", text]
+    done = subprocess.run(args, capture_output=True, text=True, env=env, cwd=REPO_ROOT, timeout=600)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(out.read_text())
+    return {key: summary[key] for key in ("status", "message", "outputs")} | {
+        "steps": summary["statistics"]["steps"], "sim_end_s": summary["statistics"]["sim_end_s"]}
+
+
+def test_every_shipped_scenario_is_covered():
+    assert sorted(SHORT_CASES) == sorted(p.stem for p in (REPO_ROOT / "scenarios").glob("*.toml"))
+
+
+@pytest.mark.parametrize("scenario", sorted(SHORT_CASES))
+def test_same_bits_under_every_blas_kernel_and_thread_count(scenario, tmp_path, built_fmu):
+    for name in ("tether", "tps", "radiation", "helio"):
+        built_fmu(name)
+    variants = _variants()
+    if len(variants) < 4:
+        pytest.skip(f"this CPU runs fewer than 3 distinct OpenBLAS kernels: {[label for label, _ in variants]}")
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        summaries = list(pool.map(
+            lambda item: _summary(scenario, SHORT_CASES[scenario], item[1][1], tmp_path / f"{item[0]}.json"),
+            enumerate(variants)))
+    reference = summaries[0]
+    for (label, _), summary in zip(variants[1:], summaries[1:], strict=True):
+        differing = sorted(key for key in reference["outputs"] if summary["outputs"].get(key) != reference["outputs"][key]
+                           and reference["outputs"][key] == reference["outputs"][key])  # NaN == NaN
+        assert not differing, f"{scenario} under {label}: outputs differ from the default kernel's: {differing}"
+        assert {k: v for k, v in summary.items() if k != "outputs"} == \
+               {k: v for k, v in reference.items() if k != "outputs"}, label
