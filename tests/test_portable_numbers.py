@@ -95,8 +95,9 @@ def test_same_bits_under_every_blas_kernel_and_thread_count(scenario, tmp_path, 
             enumerate(variants)))
     reference = summaries[0]
     for (label, _), summary in zip(variants[1:], summaries[1:], strict=True):
-        differing = sorted(key for key in reference["outputs"] if summary["outputs"].get(key) != reference["outputs"][key]
-                           and reference["outputs"][key] == reference["outputs"][key])  # NaN == NaN
+        ours = reference["outputs"]
+        differing = sorted(key for key, value in ours.items()
+                           if summary["outputs"].get(key) != value and value == value)  # NaN == NaN
         assert not differing, f"{scenario} under {label}: outputs differ from the default kernel's: {differing}"
         assert {k: v for k, v in summary.items() if k != "outputs"} == \
                {k: v for k, v in reference.items() if k != "outputs"}, label

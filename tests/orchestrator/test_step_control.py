@@ -310,7 +310,7 @@ def test_peak_tolerance_bounds_the_sampled_peak_wherever_the_pulse_falls(peak_to
         plain.append(1.0 - unbounded.outputs["k.peak"] / 1e5)
         assert summary.steps < 20 * unbounded.steps
     assert max(plain) > 10 * peak_tolerance  # the change bound alone does not bound the peak
-    assert 0.0 <= min(shortfalls) and max(shortfalls) <= 1.5 * peak_tolerance, shortfalls
+    assert min(shortfalls) >= 0.0 and max(shortfalls) <= 1.5 * peak_tolerance, shortfalls
 
 
 def test_bounded_difference_rejected_steps_leave_no_trace(tmp_path):
