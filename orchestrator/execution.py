@@ -24,6 +24,7 @@ from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
+from . import provenance
 from .algorithms import Algorithm, link_slaves, make_algorithm
 from .build import REPO_ROOT
 from .checkpoint import Checkpoint, scenario_digest
@@ -107,7 +108,7 @@ class _StopRequests:
 
 def _write_run_metadata(recorder: McapRecorder, scenario: Scenario) -> None:
     """The run's metadata records and attachments (layout: orchestrator/logformat.py), with the versions of
-    this process."""
+    this process and the provenance of its numerics (orchestrator/provenance.py)."""
     recorder.write_run_metadata(scenario, {
         "package_version": metadata.version("spacecosim"),
         "fmpy_version": metadata.version("fmpy"),
@@ -117,6 +118,8 @@ def _write_run_metadata(recorder: McapRecorder, scenario: Scenario) -> None:
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds").replace("+00:00", "Z"),
         "host": platform.node(),
     })
+    record = provenance.gather()
+    recorder.add_metadata(record.record_name, record.to_metadata())
 
 
 def run_scenario(scenario: Scenario, output_dir: Path | None = None, *, log_path: Path | None = None,

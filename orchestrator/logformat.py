@@ -2,9 +2,10 @@
 
 One place says what a log holds (docs/logs.md): the topic and schema names, the events channel's message
 schema, the channel metadata ``signals`` and the metadata records — the run (``spacecosim``), one per FMU
-(``fmu.<name>``), ``connections`` and ``events`` — as dataclasses with ``to_metadata()`` (the MCAP metadata
-map, every value a string) and ``from_metadata()`` (its inverse; a value that is missing or malformed raises
-``LogFormatError`` naming the record and the key, never a ``KeyError`` or ``ValueError``).
+(``fmu.<name>``), ``connections``, ``events`` and the ``provenance`` of the numerics — as dataclasses with
+``to_metadata()`` (the MCAP metadata map, every value a string) and ``from_metadata()`` (its inverse; a value
+that is missing or malformed raises ``LogFormatError`` naming the record and the key, never a ``KeyError`` or
+``ValueError``).
 
 Times are integer nanoseconds: ``log_time`` is Unix time (scenario epoch + simulated time); the run's start,
 stop and step and the events' times are simulated times. Logs of format 1 (before ``log_format`` was written)
@@ -55,6 +56,7 @@ RUN_METADATA = "spacecosim"
 FMU_METADATA_PREFIX = "fmu."
 CONNECTIONS_METADATA = "connections"
 EVENTS_METADATA = "events"
+PROVENANCE_METADATA = "provenance"
 VERSION_KEYS = ("package_version", "fmpy_version", "pythonfmu_version", "python_version", "git_revision",
                 "created_utc", "host")
 
@@ -338,6 +340,58 @@ class EventsRecord:
                 raise fields.fail(f"events[{i}]", f"{'at_ns' if exact else 'at_s'}: expected a time, got {at!r:.80}")
             events.append(ScheduledEvent(at if exact else round(at * NS_PER_S), entry["set"]))
         return cls(tuple(sorted(events, key=lambda e: e.at_ns)))
+
+
+# ----------------------------------------------------------------------------------------------- provenance
+
+
+@dataclass(frozen=True)
+class ProvenanceRecord:
+    """What the numbers of a run were computed with (metadata record ``provenance``; gathered once per run in the
+    master process by ``orchestrator.provenance``). Logs written before it existed have none.
+
+    ``threadpools`` is ``threadpoolctl.threadpool_info()`` as it was: one object per BLAS or OpenMP library
+    loaded (``internal_api``, ``version``, ``architecture`` — the BLAS kernel —, ``num_threads``, ``filepath``, …).
+    """
+
+    python: str  # implementation, version and compiler: "CPython 3.11.7 (GCC 12.2.0)"
+    numpy_version: str
+    scipy_version: str
+    threadpoolctl_version: str
+    threadpools: tuple[Mapping[str, Any], ...]
+    cpu_model: str  # /proc/cpuinfo "model name" ("" when the system does not say)
+    machine: str  # platform.machine(): x86_64, aarch64, …
+    cpu_count: int | None  # os.cpu_count()
+    cpu_flags: tuple[str, ...]  # the SIMD extensions among PROVENANCE_CPU_FLAGS that the CPU reports
+    platform: str  # platform.platform(): OS, kernel and C library
+    libc: str  # "glibc 2.36"
+    environment: Mapping[str, str]  # the variables that choose BLAS kernels and threads, those that were set
+    record_name: ClassVar[str] = PROVENANCE_METADATA
+
+    def to_metadata(self) -> dict[str, str]:
+        return _json_values({
+            "python": self.python, "numpy_version": self.numpy_version, "scipy_version": self.scipy_version,
+            "threadpoolctl_version": self.threadpoolctl_version, "threadpools": [dict(t) for t in self.threadpools],
+            "cpu_model": self.cpu_model, "machine": self.machine, "cpu_count": self.cpu_count,
+            "cpu_flags": list(self.cpu_flags), "platform": self.platform, "libc": self.libc,
+            "environment": dict(self.environment)})
+
+    @classmethod
+    def from_metadata(cls, data: Mapping[str, str]) -> ProvenanceRecord:
+        fields = _Fields(PROVENANCE_METADATA, data)
+        threadpools = fields.json("threadpools", [])
+        if not isinstance(threadpools, list) or not all(isinstance(t, dict) for t in threadpools):
+            raise fields.fail("threadpools", "expected a JSON list of objects (threadpoolctl.threadpool_info())")
+        flags = fields.json("cpu_flags", [])
+        if not isinstance(flags, list) or not all(isinstance(f, str) for f in flags):
+            raise fields.fail("cpu_flags", "expected a JSON list of names")
+        environment = fields.json("environment", {})
+        if not isinstance(environment, dict) or not all(isinstance(v, str) for v in environment.values()):
+            raise fields.fail("environment", "expected a JSON object of texts")
+        return cls(fields.text("python", ""), fields.text("numpy_version", ""), fields.text("scipy_version", ""),
+                   fields.text("threadpoolctl_version", ""), tuple(threadpools), fields.text("cpu_model", ""),
+                   fields.text("machine", ""), fields.optional_integer("cpu_count"), tuple(flags),
+                   fields.text("platform", ""), fields.text("libc", ""), environment)
 
 
 # ----------------------------------------------------------------------------------------------- signals

@@ -13,6 +13,7 @@ from ..errors import SpacecosimError
 from ..replay.reader import open_log, select_signals
 
 EXIT_DEVIATES = 3  # replay drive: the FMU ran but its outputs deviate beyond the tolerance
+EXIT_DIFFERENT, EXIT_DIFF_ERROR = 1, 2  # replay diff, as diff(1) and cmp(1): 0 equal, 1 different, 2 trouble
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -60,6 +61,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             "repeatable")
     drive.add_argument("--json", action="store_true", help="print the result as JSON")
     drive.set_defaults(handler=drive_command)
+
+    diff = commands.add_parser(
+        "diff", help="compare two logs signal by signal on their common times",
+        description="Compare two logs signal by signal at the simulated times both recorded: largest |Δ| and "
+                    "relative Δ, the first time beyond the tolerance, signals in one log only, the settings, start "
+                    "values and provenance that differ. A value passes when |a − b| ≤ ATOL + RTOL·max(|a|, |b|); "
+                    "with the defaults (0 and 0) values must be identical (NaN equals NaN, -0.0 equals 0.0). "
+                    "Booleans and Strings must be equal. Exit code 0: equal within the tolerance (same signals, "
+                    "same time span, every common time within it); 1: different; 2: a log cannot be read "
+                    "(damaged, not a spacecosim log) or a usage error. Settings and provenance differences are "
+                    "reported only: they do not change the exit code. (docs/replay.md)")
+    diff.add_argument("log_a", type=Path, metavar="A", help="MCAP log")
+    diff.add_argument("log_b", type=Path, metavar="B", help="MCAP log to compare with A")
+    diff.add_argument("--rtol", type=float, default=0.0,
+                      help="relative tolerance, of max(|a|, |b|) (default 0: identical values)")
+    diff.add_argument("--atol", type=float, default=0.0,
+                      help="absolute tolerance, in each signal's unit (default 0: identical values)")
+    diff.add_argument("--all", dest="every_signal", action="store_true",
+                      help="list every signal compared, not only those that differ")
+    diff.add_argument("--json", action="store_true", help="print the result as JSON")
+    diff.set_defaults(handler=diff_command)
 
     serve = commands.add_parser("serve", help="play the log to the Foxglove app over WebSocket")
     serve.add_argument("log", type=Path, help="MCAP log")
@@ -141,6 +163,33 @@ def drive_command(args: argparse.Namespace) -> int:
         else:
             print(format_result(result, log))
     return 0 if result.ok else EXIT_DEVIATES
+
+
+def diff_command(args: argparse.Namespace) -> int:
+    """``replay diff``: 0 equal, 1 different, 2 when a log cannot be read (one line on stderr, no traceback)."""
+    from ..replay.diff import compare, format_result, to_data
+
+    try:
+        with open_log(args.log_a) as a, open_log(args.log_b) as b:
+            for log in (a, b):
+                if log.damage:
+                    raise SpacecosimError(
+                        f"{log.path} is damaged ({len(log.damage)} finding(s), the first: {log.damage[0]}); "
+                        f"replay diff compares intact logs only (`spacecosim replay info {log.path}` lists the "
+                        "damage)")
+            result = compare(a, b, rtol=args.rtol, atol=args.atol)
+            text = (json.dumps(to_data(result), indent=2, allow_nan=False) if args.json
+                    else format_result(result, every_signal=args.every_signal))
+            _warn_cut_short(a)
+            _warn_cut_short(b)
+    except SpacecosimError as exc:
+        print(f"spacecosim replay diff: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return EXIT_DIFF_ERROR
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:  # the reader stopped early (| head): the verdict is the exit code
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return 0 if result.equal else EXIT_DIFFERENT
 
 
 def serve_command(args: argparse.Namespace) -> int:

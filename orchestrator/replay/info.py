@@ -5,9 +5,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from pathlib import PurePath
 from typing import Any
 
-from .reader import EVENTS_TOPIC, NS_PER_S, RunLog, format_utc
+from .reader import EVENTS_TOPIC, NS_PER_S, ProvenanceRecord, RunLog, format_utc
+
+NO_PROVENANCE = "not recorded (a log written before spacecosim recorded the provenance of its numerics)"
 
 
 def describe(log: RunLog) -> dict[str, Any]:
@@ -29,6 +33,7 @@ def describe(log: RunLog) -> dict[str, Any]:
             "step_s": run.step_s, "algorithm": run.algorithm, "record_every": run.record_every,
         },
         "versions": dict(run.versions),
+        "provenance": None if log.provenance is None else provenance_data(log.provenance),
         "time_range": None if start is None or end is None else {
             "start_log_time_ns": start, "end_log_time_ns": end,
             "start_utc": format_utc(start), "end_utc": format_utc(end),
@@ -79,6 +84,7 @@ def format_info(log: RunLog) -> str:
                  f"pythonfmu {v.get('pythonfmu_version', '?')}, Python {v.get('python_version', '?')}")
     lines.append(f"             git {v.get('git_revision', '?')}; written {v.get('created_utc', '?')} "
                  f"on {v.get('host', '?')}")
+    lines += provenance_lines(log.provenance, v)
     span = d["time_range"]
     if span is None:
         lines.append("time range   (no messages)")
@@ -91,11 +97,11 @@ def format_info(log: RunLog) -> str:
     rows = [("topic", "schema", "messages", "signals")]
     rows += [(c["topic"], c["schema"], str(c["messages"]), str(c["signals"]) if c["topic"] != EVENTS_TOPIC else "-")
              for c in d["channels"]]
-    lines += _table(rows, right={2, 3})
+    lines += text_table(rows, right={2, 3})
     lines += ["", "signals"]
     rows = [("signal", "unit", "causality", "type", "description")]
     rows += [(s["signal"], s["unit"] or "-", s["causality"], s["type"], s["description"]) for s in d["signals"]]
-    lines += _table(rows)
+    lines += text_table(rows)
     lines += ["", "FMUs"]
     for f in d["fmus"]:
         lines.append(f"  {f['name']}: {f['model_name']} (GUID {f['guid']}), {f['generation_tool'] or '?'}, "
@@ -115,7 +121,47 @@ def format_info(log: RunLog) -> str:
     return "\n".join(lines)
 
 
-def _table(rows: list[tuple[str, ...]], right: set[int] = frozenset()) -> list[str]:
+def provenance_data(record: ProvenanceRecord) -> dict[str, Any]:
+    """The provenance record as plain data (``info --json``)."""
+    return {"python": record.python, "numpy_version": record.numpy_version, "scipy_version": record.scipy_version,
+            "threadpoolctl_version": record.threadpoolctl_version, "threadpools": [dict(t) for t in record.threadpools],
+            "cpu_model": record.cpu_model, "machine": record.machine, "cpu_count": record.cpu_count,
+            "cpu_flags": list(record.cpu_flags), "platform": record.platform, "libc": record.libc,
+            "environment": dict(record.environment)}
+
+
+def provenance_lines(record: ProvenanceRecord | None, versions: Mapping[str, str]) -> list[str]:
+    """The ``numerics`` block of ``info``: versions, BLAS libraries with kernel and threads, CPU, OS."""
+    if record is None:
+        return [f"numerics     {NO_PROVENANCE}"]
+    lines = [f"numerics     {record.python}, numpy {record.numpy_version}, scipy {record.scipy_version}, "
+             f"fmpy {versions.get('fmpy_version', '?')} (threadpoolctl {record.threadpoolctl_version})"]
+    lines += [f"             {library_summary(entry)}" for entry in record.threadpools]
+    if not record.threadpools:
+        lines.append("             no BLAS or OpenMP library loaded")
+    cpus = "?" if record.cpu_count is None else str(record.cpu_count)
+    lines.append(f"             CPU {record.cpu_model or '?'} ({record.machine or '?'}, {cpus} logical CPUs"
+                 + (f"; {' '.join(record.cpu_flags)})" if record.cpu_flags else ")"))
+    lines.append(f"             OS {record.platform or '?'}" + (f", {record.libc}" if record.libc else ""))
+    environment = " ".join(f"{k}={v}" for k, v in record.environment.items())
+    lines.append(f"             environment {environment or '(no BLAS kernel or thread variable set)'}")
+    return lines
+
+
+def library_summary(entry: Mapping[str, Any]) -> str:
+    """One threadpoolctl entry in a line: ``blas openblas 0.3.30, kernel Haswell, 2 threads (pthreads):
+    scipy.libs/libscipy_openblas-6cdc3b4a.so``."""
+    path = PurePath(str(entry.get("filepath", "")))
+    where = f"{path.parent.name}/{path.name}" if path.name else "?"
+    kernel = f", kernel {entry['architecture']}" if entry.get("architecture") else ""
+    layer = f" ({entry['threading_layer']})" if entry.get("threading_layer") else ""
+    threads = entry.get("num_threads", "?")
+    return (f"{entry.get('user_api', '?')} {entry.get('internal_api', '?')} {entry.get('version') or '?'}{kernel}, "
+            f"{threads} thread{'' if threads == 1 else 's'}{layer}: {where}")
+
+
+def text_table(rows: list[tuple[str, ...]], right: set[int] = frozenset()) -> list[str]:
+    """Rows of cells as aligned text lines (columns in ``right`` right-aligned), indented by two spaces."""
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     out = []
     for row in rows:

@@ -44,12 +44,14 @@ from ..logformat import (
     FMU_METADATA_PREFIX,
     FMU_SCHEMA_ENCODING,
     NS_PER_S,
+    PROVENANCE_METADATA,
     RUN_METADATA,
     SCHEMA_PREFIX,
     SIGNALS_KEY,
     ConnectionsRecord,
     EventsRecord,
     FmuRecord,
+    ProvenanceRecord,
     RunRecord,
     ScheduledEvent,
     SignalField,
@@ -58,8 +60,8 @@ from ..logformat import (
 )
 from .mcapfile import MAGIC, Contents, messages_in_time_order, read_contents
 
-__all__ = ["EVENTS_TOPIC", "NS_PER_S", "FmuRecord", "LogChannel", "LogMessage", "RunLog", "RunRecord",
-           "ScheduledEvent", "Signal", "format_utc", "open_log", "select_signals", "series"]
+__all__ = ["EVENTS_TOPIC", "NS_PER_S", "FmuRecord", "LogChannel", "LogMessage", "ProvenanceRecord", "RunLog",
+           "RunRecord", "ScheduledEvent", "Signal", "format_utc", "open_log", "select_signals", "series"]
 
 SIGNAL_TYPE = {"Real": "number", "Integer": "integer", "Enumeration": "integer", "Boolean": "boolean",
                "String": "string"}
@@ -161,6 +163,10 @@ class RunLog:
             ConnectionsRecord.from_metadata(self.metadata.get(CONNECTIONS_METADATA, {})).connections)
         self.events: list[ScheduledEvent] = list(
             EventsRecord.from_metadata(self.metadata.get(EVENTS_METADATA, {})).events)
+        # the provenance of the numerics; None in logs written before spacecosim recorded it
+        self.provenance: ProvenanceRecord | None = (
+            ProvenanceRecord.from_metadata(self.metadata[PROVENANCE_METADATA])
+            if PROVENANCE_METADATA in self.metadata else None)
 
     def _channel(self, channel: Channel, schema: Schema | None, counts: Mapping[int, int]) -> LogChannel:
         """A channel with its signals and decoder; a channel whose description is damaged is kept, without
