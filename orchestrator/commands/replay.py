@@ -67,7 +67,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Compare two logs signal by signal at the simulated times both recorded: largest |Δ| and "
                     "relative Δ, the first time beyond the tolerance, signals in one log only, the settings, start "
                     "values and provenance that differ. A value passes when |a − b| ≤ ATOL + RTOL·max(|a|, |b|); "
-                    "with the defaults (0 and 0) values must be identical (NaN equals NaN, -0.0 equals 0.0). "
+                    "with the defaults (0 and 0) values must be bit-identical (except that NaN equals NaN and "
+                    "-0.0 equals 0.0). "
                     "Booleans and Strings must be equal. Exit code 0: equal within the tolerance (same signals, "
                     "same time span, every common time within it); 1: different; 2: a log cannot be read "
                     "(damaged, not a spacecosim log) or a usage error. Settings and provenance differences are "
@@ -75,9 +76,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     diff.add_argument("log_a", type=Path, metavar="A", help="MCAP log")
     diff.add_argument("log_b", type=Path, metavar="B", help="MCAP log to compare with A")
     diff.add_argument("--rtol", type=float, default=0.0,
-                      help="relative tolerance, of max(|a|, |b|) (default 0: identical values)")
+                      help="relative tolerance, of max(|a|, |b|) (default 0: bit-identical values)")
     diff.add_argument("--atol", type=float, default=0.0,
-                      help="absolute tolerance, in each signal's unit (default 0: identical values)")
+                      help="absolute tolerance, in each signal's unit (default 0: bit-identical values)")
     diff.add_argument("--all", dest="every_signal", action="store_true",
                       help="list every signal compared, not only those that differ")
     diff.add_argument("--json", action="store_true", help="print the result as JSON")

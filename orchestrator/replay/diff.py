@@ -204,6 +204,9 @@ def _numbers(d: SignalDiff, atol: float, rtol: float) -> Callable[[Any, Any, flo
         nan_a, nan_b = _nan(a), _nan(b)
         if nan_a and nan_b:
             return
+        if not (nan_a or isinstance(a, int | float)) or not (nan_b or isinstance(b, int | float)):
+            _beyond(d, a, b, t_s)  # not a number (a log whose schema and signal table disagree): unequal
+            return
         if nan_a or nan_b or math.isinf(a) or math.isinf(b):  # against another value: beyond every tolerance
             delta = relative = math.inf
             beyond = True

@@ -66,6 +66,20 @@ def test_the_recorder_round_trips_every_signal_exactly(oscillator, tmp_path):
     assert len(a_messages) == 101
     assert [m["steps"] for m in a_messages] == list(range(101))  # known sequence, exact
     assert a_messages[-1]["y"] == result.outputs["a.y"]  # the float as the FMU holds it, bit for bit
+    # the provenance of the numerics, gathered in this (the master) process: threadpoolctl's view here
+    import platform
+
+    import numpy
+    import threadpoolctl
+
+    from orchestrator.replay.reader import open_log
+
+    with open_log(result.log_path) as log:
+        provenance = log.provenance
+    assert list(provenance.threadpools) == threadpoolctl.threadpool_info()
+    assert "blas" in {entry["user_api"] for entry in provenance.threadpools}
+    assert provenance.numpy_version == numpy.__version__ and provenance.machine == platform.machine()
+    assert provenance.python.startswith(f"{platform.python_implementation()} {platform.python_version()}")
     signals = {c.topic: {s["variable"]: s for s in json.loads(c.metadata["signals"])}
                for c in summary.channels.values() if c.topic != "/events"}
     assert signals["/a"]["u"]["unit"] == "1" and signals["/a"]["u"]["causality"] == "input"

@@ -15,6 +15,7 @@ from orchestrator.logformat import (
     ConnectionsRecord,
     EventsRecord,
     FmuRecord,
+    ProvenanceRecord,
     RunRecord,
     ScheduledEvent,
     SignalField,
@@ -43,6 +44,28 @@ def test_every_record_round_trips_through_its_string_map():
     assert fmu.record_name == "fmu.a" and RUN.record_name == "spacecosim"
     fields = (SignalField("tension_N", "tension_N", "Real", "output", "N", "Tension [N]"),)
     assert signals_from_metadata("/a", signals_to_metadata(fields)) == fields
+
+
+PROVENANCE = ProvenanceRecord(
+    "CPython 3.11.7 (GCC 12.2.0)", "2.4.6", "1.17.1", "3.8.0",
+    ({"user_api": "blas", "internal_api": "openblas", "num_threads": 2, "version": "0.3.30",
+      "architecture": "Haswell", "filepath": "/x/scipy.libs/libscipy_openblas.so", "threading_layer": "pthreads"},),
+    "AMD EPYC", "x86_64", 2, ("sse2", "avx2"), "Linux-6.1-x86_64-with-glibc2.36", "glibc 2.36",
+    {"OPENBLAS_CORETYPE": "Haswell"})
+
+
+def test_the_provenance_record_round_trips_and_names_a_malformed_key():
+    data = PROVENANCE.to_metadata()
+    assert all(isinstance(v, str) for v in data.values()) and PROVENANCE.record_name == "provenance"
+    assert ProvenanceRecord.from_metadata(data) == PROVENANCE
+    assert json.loads(data["threadpools"])[0]["architecture"] == "Haswell"
+    assert ProvenanceRecord.from_metadata({}).threadpools == ()  # every key optional: a record of a newer writer
+    for key, value, why in (("threadpools", "{}", "expected a JSON list of objects"),
+                            ("threadpools", "[", "not JSON"), ("cpu_flags", "[1]", "expected a JSON list of names"),
+                            ("environment", '{"A": 1}', "expected a JSON object of texts"),
+                            ("cpu_count", '"two"', "expected a whole number")):
+        with pytest.raises(LogFormatError, match=f"'provenance' metadata record .*{key}: {why}"):
+            ProvenanceRecord.from_metadata({**data, key: value})
 
 
 def test_times_are_stored_as_integer_nanoseconds():
@@ -150,6 +173,7 @@ def test_a_format_1_log_written_by_the_mcap_library_opens(tmp_path):
         writer.finish()
     with open_log(path) as log:
         assert log.finished and log.run.log_format == 1
+        assert log.provenance is None  # written before the provenance record existed
         assert (log.run.step_ns, log.run.stop_ns) == (10_000_000, 20_000_000)
         assert [e.at_ns for e in log.events] == [10_000_000]
         assert [m.decode()["y"] for m in log.messages()] == [0.0, 1.0, 2.0]

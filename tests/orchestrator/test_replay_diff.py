@@ -17,13 +17,14 @@ import math
 from pathlib import Path
 
 import pytest
-from helpers import read_log_messages, run_cli
+from helpers import read_log_messages, run_cli, run_python
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.writer import Writer
 from mock_systems import run_mocks
 
 from orchestrator.cli import main
+from orchestrator.replay.reader import open_log
 from orchestrator.slaves import MockSlave
 
 SCENARIO = """
@@ -237,9 +238,9 @@ def test_booleans_strings_integers_and_nan(tmp_path):
     assert code == 1
     assert (by["m.flag"]["first_beyond_s"], by["m.flag"]["beyond"], by["m.flag"]["max_abs"]) == (1.0, 1, None)
     assert (by["m.flag"]["a_there"], by["m.flag"]["b_there"]) == (True, False)
-    assert (by["m.label"]["first_beyond_s"], by["m.label"]["a_there"], by["m.label"]["b_there"]) == (1.5, "late",
-                                                                                                     "early")
-    assert by["m.count"]["type"] == "integer" and by["m.count"]["max_abs"] == 3 and by["m.count"]["first_beyond_s"] == 2.5
+    label, count = by["m.label"], by["m.count"]
+    assert (label["first_beyond_s"], label["a_there"], label["b_there"]) == (1.5, "late", "early")
+    assert (count["type"], count["max_abs"], count["first_beyond_s"], count["a_there"]) == ("integer", 3, 2.5, 10)
     assert by["m.x"]["first_beyond_s"] == 2.0 and by["m.x"]["max_abs"] == "inf"  # NaN against 1.0: beyond any
     within = {s["signal"]: s["ok"] for s in _diff(a, b, "--atol", "3")[1]["signals"]}
     assert within == {"m.count": True, "m.flag": False, "m.label": False, "m.x": False}  # the Integer within 3
@@ -264,12 +265,20 @@ def test_provenance_differences_are_informational(runs, tmp_path):
     assert done.returncode == 0, done.stderr
     code, result = _diff(runs("ref"), log)
     assert code == 0 and result["equal"]
+    # what the FMUs' processes load, seen independently: numpy and scipy.linalg imported, same environment
+    seen = run_python("import json, numpy, scipy.linalg, threadpoolctl; print(json.dumps(threadpoolctl."
+                      "threadpool_info()))", env={"OPENBLAS_CORETYPE": "Nehalem", "OPENBLAS_NUM_THREADS": "1"})
+    with open_log(log) as recorded:
+        assert sorted(recorded.provenance.threadpools, key=lambda e: e["filepath"]) == sorted(
+            json.loads(seen.stdout), key=lambda e: e["filepath"])
     provenance = {d["what"]: d["b"] for d in result["provenance"]}
     assert provenance["$OPENBLAS_CORETYPE"] == "Nehalem" and provenance["$OPENBLAS_NUM_THREADS"] == "1"
     assert provenance["blas in numpy.libs kernel"].lower() == "nehalem"
     assert provenance["blas in numpy.libs threads"] == 1
     code, out, _ = _cli("replay", "info", log)
     assert code == 0 and "kernel Nehalem, 1 thread (pthreads)" in out and "OPENBLAS_CORETYPE=Nehalem" in out
+    code, out, _ = _cli("replay", "info", log, "--json")
+    assert json.loads(out)["provenance"]["environment"] == {"OPENBLAS_CORETYPE": "Nehalem", "OPENBLAS_NUM_THREADS": "1"}
     code, out, _ = _cli("replay", "diff", runs("ref"), log)
     assert "provenance that differs (informational)" in out and "EQUAL" in out
 
