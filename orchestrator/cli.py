@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "orchestrator.commands.run",
     "orchestrator.commands.build",
     "orchestrator.commands.sweep",
+    "orchestrator.commands.sensitivity",
     "orchestrator.commands.table1",
     "orchestrator.commands.radiation_study",
     "orchestrator.commands.replay",

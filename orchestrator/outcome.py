@@ -110,9 +110,11 @@ class CaseOutcome:
     resumed_from_s: float | None = None  # --checkpoint-every: the simulated time its run continued from
     resumed_from_log: str = ""  # ... and the log whose checkpoint it was
     note: str = ""  # e.g. why a checkpoint could not be used (the case restarted)
+    sim_end_s: float | None = None  # the simulated time the run reached (RunSummary.sim_end_s) [s]
+    steps: int | None = None  # the macro steps it took (RunSummary.steps)
 
     @classmethod
     def of_summary(cls, summary: RunSummary, **extra: Any) -> CaseOutcome:
         """The outcome of a case whose run left a summary."""
         return cls(Status(summary.status), summary.message, dict(summary.outputs), summary.log_path or "",
-                   summary.wall_time_s, **extra)
+                   summary.wall_time_s, sim_end_s=summary.sim_end_s, steps=summary.steps, **extra)

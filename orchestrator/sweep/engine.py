@@ -219,6 +219,7 @@ def _finish(result: CaseResult, outcome: CaseOutcome, attempt: int) -> None:
     result.pid = outcome.pid
     result.resumed_from_s, result.resumed_from_log = outcome.resumed_from_s, outcome.resumed_from_log
     result.note = outcome.note
+    result.sim_end_s, result.steps = outcome.sim_end_s, outcome.steps
 
 
 def run_sweep(plan: SweepPlan, runner: Runner, *, force: bool = False, progress: bool = True,

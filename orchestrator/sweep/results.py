@@ -51,6 +51,8 @@ class CaseResult:
     resumed_from_s: float | None = None  # --checkpoint-every: the simulated time its last run continued from
     resumed_from_log: str = ""  # the log holding that checkpoint
     note: str = ""  # e.g. why a checkpoint could not be used (the case restarted)
+    sim_end_s: float | None = None  # the simulated time the run reached [s] (None in records of older versions)
+    steps: int | None = None  # the macro steps the run took
     format: str = HASH_FORMAT
 
     def __post_init__(self) -> None:
