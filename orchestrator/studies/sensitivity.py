@@ -227,7 +227,7 @@ def why_not_perturbed(scenario: Scenario, fmu: str, name: str) -> str | None:
     if variable.causality != "parameter":
         return f"it is {'an' if variable.causality[0] in 'aeiou' else 'a'} {variable.causality}, not a parameter"
     if variable.fmi_type not in PERTURBED_TYPES:
-        kind = variable.fmi_type if variable.fmi_type != "Integer" or variable.type == "Integer" else variable.type
+        kind = variable.fmi_type if variable.type == "Real" else variable.type  # Float32; Integer, String, …
         return f"it is {'an' if kind[0] in 'AEIOU' else 'a'} {kind} parameter: only 64-bit floats are perturbed"
     if variable.variability == "constant":
         return "it is a constant"
