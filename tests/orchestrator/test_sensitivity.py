@@ -119,7 +119,7 @@ def test_the_seed_makes_the_draws_reproducible_and_member_k_independent_of_n():
 def test_the_ensemble_on_a_dask_cluster_gives_the_local_results(ensemble, scenario_path, tmp_path):
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=1, processes=True, threads_per_worker=2, dashboard_address=None) as cluster:
         on_dask = study.run_sensitivity(plan(scenario_path, tmp_path / "dask"),
                                         DaskRunner(cluster.scheduler_address), progress=False)
     assert on_dask.report.runner.startswith("Dask at tcp://") and on_dask.report.ran == MEMBERS
@@ -132,6 +132,28 @@ def test_a_rerun_takes_the_members_from_the_case_cache(ensemble, scenario_path):
     again = study.run_sensitivity(plan(scenario_path, folder, members=MEMBERS + 1), LocalRunner(2), progress=False)
     assert (again.report.skipped, again.report.ran) == (MEMBERS, 1)  # only the new member ran
     assert [r.outputs for r in again.results[:MEMBERS]] == [r.outputs for r in ensemble.results]
+
+
+def test_members_that_fail_are_reported_and_left_out_of_the_spreads(scenario_path, tmp_path):
+    # The FMU raises in the step that ends at or after fail_raise_at_s: set to the stop time, member 0 fails in
+    # its last step, a member whose u moves it later completes and one whose u moves it earlier fails too.
+    terminate = signal.getsignal(signal.SIGTERM)
+    try:
+        code, stdout, stderr = run_main(["sensitivity", str(scenario_path), "-n", "5", "--relative", "1e-6",
+                                         "--vary", "lin.x0", "--vary", "lin.fail_raise_at_s",
+                                         "--set", f"lin.fail_raise_at_s={T_S}", "-o", str(tmp_path / "out"),
+                                         "--json", str(tmp_path / "s.json"), "--workers", "2", "-q"])
+    finally:
+        signal.signal(signal.SIGTERM, terminate)
+    result = json.loads((tmp_path / "s.json").read_text())
+    runs = result["member_runs"]  # member 0 draws no u
+    failed = [run["status"] == "failed" for run in runs]
+    assert failed == [True] + [run["u"]["lin.fail_raise_at_s"] < 0 for run in runs[1:]], runs
+    assert 1 < sum(failed) < 5
+    assert code == 1 and "failed member-0000: " in stdout and "Traceback" not in stderr
+    spread = result["spreads"]["lin.y"]
+    assert spread["members"] == 5 - sum(failed) and spread["nominal"] is None and spread["max_abs_delta"] is None
+    assert spread["min"] <= spread["max"]  # over the members that completed
 
 
 def test_which_parameters_are_perturbed_in_the_demo():
