@@ -7,7 +7,7 @@ docs/architecture.md and docs/tps.md.
 import spacecosim_fmukit
 from pythonfmu import Boolean, Fmi2Slave, Integer, Real, String
 from spacecosim_fmukit import Var, Variables
-from spacecosim_tps import CostParameters, TpsZone, kelvin_to_fahrenheit
+from spacecosim_tps import CostParameters, TpsZone, kelvin_to_fahrenheit, load_materials
 
 Parameter, Input, Output = Var.parameter, Var.input, Var.output
 VARIABLES = Variables(
@@ -60,7 +60,10 @@ class SpacecosimTps(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         VARIABLES.declare(self)
-        self._zone = TpsZone(nose_radius_m=0.6, heating_fraction=0.3, area_ft2=1000.0)  # the start values
+        # read from this instance's resources: the module's own folder may be another instance's, deleted since
+        self._materials = load_materials(spacecosim_fmukit.bundled_file(self, "spacecosim_tps", "materials.csv"))
+        self._zone = TpsZone(nose_radius_m=0.6, heating_fraction=0.3, area_ft2=1000.0,  # the start values
+                             materials=self._materials)
         self._copy_materials()
 
     def exit_initialization_mode(self) -> None:
@@ -71,7 +74,7 @@ class SpacecosimTps(Fmi2Slave):
                                   payload_cost_per_lbm=self.payload_cost_USD_per_lbm,
                                   payload_per_tps_weight=self.payload_lbm_per_tps_lbm)
             self._zone = TpsZone(self.nose_radius_m, self.emissivity, self.acreage_heating_fraction,
-                                 self.tps_area_ft2, self.interface_altitude_km * 1e3, cost)
+                                 self.tps_area_ft2, self.interface_altitude_km * 1e3, cost, self._materials)
         self._copy_materials()
 
     def _copy_materials(self):

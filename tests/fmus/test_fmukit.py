@@ -207,3 +207,23 @@ def test_the_state_is_the_whole_slave_and_belongs_to_its_fmu():
     assert [v.name for v in fresh.vars.values()] == list(TABLE.names())  # pythonfmu's own attributes kept
     with pytest.raises(ValueError, match="an FMU state of _Stateful, not of _OtherStateful"):
         _OtherStateful(instance_name="o")._set_fmu_state(state)
+
+
+def test_bundled_file_is_read_from_the_instance_s_own_resource_folder(tmp_path):
+    """Each instance finds its data where the host put *its* resources, whatever folder the module came from."""
+    (tmp_path / "spacecosim_tps").mkdir()
+    (tmp_path / "spacecosim_tps" / "materials.csv").write_text("x\n")
+    slave = _Plain(instance_name="p", resources=str(tmp_path))
+    assert spacecosim_fmukit.bundled_file(slave, "spacecosim_tps", "materials.csv") == (
+        tmp_path / "spacecosim_tps" / "materials.csv")
+    with pytest.raises(FileNotFoundError, match=r"other.csv of spacecosim_tps is not in .*spacecosim_tps"):
+        spacecosim_fmukit.bundled_file(slave, "spacecosim_tps", "other.csv")
+
+
+def test_bundled_file_without_a_resource_folder_is_the_installed_package_s():
+    import spacecosim_tps
+
+    slave = _Plain(instance_name="p")  # a façade used as a plain Python class: no resources
+    assert spacecosim_fmukit.bundled_file(slave, "spacecosim_tps", "materials.csv") == spacecosim_tps.MATERIALS_PATH
+    with pytest.raises(FileNotFoundError, match="not_a_package_here is not installed"):
+        spacecosim_fmukit.bundled_file(slave, "not_a_package_here", "x.csv")

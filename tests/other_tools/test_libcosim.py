@@ -112,3 +112,65 @@ def test_helio_radiation_through_libcosim_agrees(tmp_path):
     theirs = libcosim(tmp_path, "--scenario", scenario, *(x for o in sets for x in ("--set", o)),
                       "--stop", "2592000", "--step", "21600", "--signals", *signals)
     assert_agree(spacecosim(tmp_path, scenario, signals, *sets), theirs, signals)
+
+
+TWINS = """
+[simulation]
+name = "twins"
+epoch = "2010-03-01T00:00:00Z"
+stop = 300.0
+step = 2.0
+algorithm = "jacobi"
+
+[fmus.heavy]
+fmu = "tether"
+[fmus.heavy.parameters]
+payload_mass_kg = 4000.0
+
+[fmus.light]
+fmu = "tether"
+[fmus.light.parameters]
+payload_mass_kg = 2000.0
+tether_length_km = 40.0
+
+[fmus.heavy_tps]
+fmu = "tps"
+[fmus.heavy_tps.parameters]
+nose_radius_m = 0.6
+
+[fmus.light_tps]
+fmu = "tps"
+[fmus.light_tps.parameters]
+nose_radius_m = 1.5
+
+[[connections]]
+from = "heavy.rlv_altitude_km"
+to = "heavy_tps.altitude_km"
+[[connections]]
+from = "heavy.rlv_speed_m_per_s"
+to = "heavy_tps.speed_m_per_s"
+[[connections]]
+from = "light.rlv_altitude_km"
+to = "light_tps.altitude_km"
+[[connections]]
+from = "light.rlv_speed_m_per_s"
+to = "light_tps.speed_m_per_s"
+"""
+TWIN_SIGNALS = [f"{fmu}.{variable}" for fmu in ("heavy", "light")
+                for variable in ("R_m", "theta_rad", "tension_N", "rlv_altitude_km", "rlv_speed_m_per_s")]
+TWIN_SIGNALS += [f"{fmu}.{variable}" for fmu in ("heavy_tps", "light_tps")
+                 for variable in ("heat_flux_W_per_m2", "heat_load_J_per_m2", "cheapest_cost_per_flight")]
+
+
+def test_two_instances_of_each_of_two_fmus_in_one_libcosim_system_give_what_separate_processes_give(tmp_path):
+    """libcosim hosts every slave in its one interpreter: two tethers and two TPS FMUs of different parameters
+    side by side there give, bit for bit, what spacecosim gives with each instance in a process of its own."""
+    scenario = tmp_path / "twins.toml"
+    scenario.write_text(TWINS)
+    theirs = libcosim(tmp_path, "--scenario", scenario, "--stop", "300", "--step", "2", "--signals", *TWIN_SIGNALS)
+    ours = spacecosim(tmp_path, scenario, TWIN_SIGNALS)  # isolation = "process": each instance in a worker
+    assert theirs["time_s"] == pytest.approx(ours["time_s"], rel=0, abs=1e-9) and len(ours["time_s"]) == 150
+    differ = [signal for signal in TWIN_SIGNALS if theirs[signal] != ours[signal]]
+    assert not differ, f"libcosim's twins differ from separate processes in {differ}"
+    assert theirs["heavy.tension_N"] != theirs["light.tension_N"]
+    assert theirs["heavy_tps.heat_load_J_per_m2"] != theirs["light_tps.heat_load_J_per_m2"]

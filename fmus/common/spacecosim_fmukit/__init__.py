@@ -19,6 +19,12 @@
   makes it so): each variable is a plain attribute of the slave named like the variable. Values are converted as
   pythonfmu converts them (``float``, ``int``, ``bool``, ``str``), so that its C++ wrapper always receives the
   type it expects.
+- :func:`bundled_file`: a data file of a bundled package as *this instance* has it, in the resource folder the
+  host gave at instantiation. pythonfmu imports an FMU's modules by name into the host's one interpreter, so an
+  FMU instantiated again (or its FMI 3.0 twin, or another FMU bundling the same package) runs the modules the
+  first instance imported, whose ``__file__`` points into that instance's folder, which the host may have
+  deleted since (fmpy's ``simulate_fmu`` does): a façade reads its data through this function, never through
+  a module's ``__file__`` or ``importlib.resources``.
 
 Bundled into every FMU from this one source (fmus/fmus.toml), so the copy that a process imports first is the
 same code. No class here derives from ``Fmi2Slave``: pythonfmu's C++ side finds the slave class by the literal
@@ -27,18 +33,20 @@ line ``class X(Fmi2Slave):`` in the FMU's script, and its builder takes the deep
 
 from __future__ import annotations
 
+import importlib.util
 import pickle
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from operator import attrgetter
+from pathlib import Path
 from typing import Any
 
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, ScalarVariable, String
 
-__all__ = ["ParameterError", "Var", "Variables", "fast_getters", "full_fmu_state", "get_boolean", "get_integer",
-           "get_real", "get_string"]
+__all__ = ["ParameterError", "Var", "Variables", "bundled_file", "fast_getters", "full_fmu_state", "get_boolean",
+           "get_integer", "get_real", "get_string"]
 
 
 # -- declaration ---------------------------------------------------------------------------------------------
@@ -171,6 +179,29 @@ class Variables:
             if declared is None or reason is None:
                 raise
             raise ParameterError(declared.name, getattr(slave, declared.name), reason) from None
+
+
+# -- resources -----------------------------------------------------------------------------------------------
+def bundled_file(slave: Fmi2Slave, package: str, name: str) -> Path:
+    """The data file ``name`` of the bundled package ``package``, in this instance's resource folder.
+
+    The folder is the one the host gave this instance at instantiation (fmi2Instantiate's
+    ``fmuResourceLocation``, fmi3InstantiateCoSimulation's ``resourcePath``; pythonfmu passes it to the slave as
+    ``resources``): ``<resources>/<package>/<name>``, where the build bundles the package. A slave made without
+    one (the façade used as a plain Python class) gets the file beside the installed package. Raises
+    ``FileNotFoundError`` naming the file and the folder when it is not there.
+    """
+    folder = getattr(slave, "resources", None)
+    if folder:
+        path = Path(folder) / package / name
+    else:
+        spec = importlib.util.find_spec(package)
+        if spec is None or not spec.submodule_search_locations:
+            raise FileNotFoundError(f"{name}: package {package} is not installed and the FMU has no resource folder")
+        path = Path(next(iter(spec.submodule_search_locations))) / name
+    if not path.is_file():
+        raise FileNotFoundError(f"{name} of {package} is not in {path.parent}: the FMU's resources are incomplete")
+    return path
 
 
 # -- FMU state ---------------------------------------------------------------------------------------------------
