@@ -39,7 +39,7 @@ from .units import BASE_UNITS, si_unit
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 FMU_SOURCES = REPO_ROOT / "fmus"
-BUILD_FORMAT = "units-2"  # what the build adds to pythonfmu's output (in the digest: a change rebuilds)
+BUILD_FORMAT = "units-2+imports"  # what the build adds to pythonfmu's output (in the digest: a change rebuilds)
 UNIT_IN_DESCRIPTION = re.compile(r"\[([^\[\]]+)\]\s*$")
 PYPROJECT = REPO_ROOT / "pyproject.toml"
 BUNDLED_BY_PYTHONFMU = {"pythonfmu", "pythonfmu3"}  # pythonfmu(3) copies itself into every FMU's resources/
@@ -127,9 +127,12 @@ def imported_modules(source: FmuSource) -> set[str]:
 
 def requirements(source: FmuSource) -> list[str]:
     """The lines of the FMU's ``resources/requirements.txt``: each distribution its code imports, with the
-    version range pyproject.toml pins it to; ``BuildError`` for an import pyproject.toml does not declare."""
+    version range pyproject.toml pins it to and, as pip's inline comment, the modules it provides
+    (``pyerfa>=2.0,<3  # import erfa``: what the FMU names when a host lacks one, spacecosim_fmukit.host_packages);
+    ``BuildError`` for an import pyproject.toml does not declare."""
     pins = {_distribution_name(r): r for r in project_dependencies()}
-    lines, problems = set(), []
+    lines: dict[str, set[str]] = {}
+    problems = []
     for module in sorted(imported_modules(source)):
         distributions = _module_distributions().get(module)
         if not distributions:
@@ -139,10 +142,11 @@ def requirements(source: FmuSource) -> list[str]:
         if not pinned:
             problems.append(f"imports {module!r} (distribution {distributions[0]}), which pyproject.toml does not "
                             "declare in [project] dependencies")
-        lines.update(pinned)
+        for pin in pinned:
+            lines.setdefault(pin, set()).add(module)
     if problems:
         raise BuildError(f"FMU '{source.name}': " + "; ".join(problems))
-    return sorted(lines, key=str.lower)
+    return [f"{pin}  # import {', '.join(sorted(lines[pin]))}" for pin in sorted(lines, key=str.lower)]
 
 
 def builtin_sources() -> dict[str, FmuSource]:

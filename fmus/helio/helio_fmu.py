@@ -12,9 +12,11 @@ See docs/trajectories.md.
 import spacecosim_fmukit
 from pythonfmu import Fmi2Slave, Integer, Real, String
 from spacecosim_fmukit import Var, Variables
-from spacecosim_helio import FlybyTrajectory, Phase
-from spacecosim_helio.constants import AU_KM, DAY_S
-from spacecosim_helio.dates import DateFormatError, utc_to_tt_jd
+
+with spacecosim_fmukit.host_packages(__file__):  # a package missing from the host: an FMI error naming it
+    from spacecosim_helio import FlybyTrajectory, Phase
+    from spacecosim_helio.constants import AU_KM, DAY_S
+    from spacecosim_helio.dates import DateFormatError, utc_to_tt_jd
 
 Parameter, Output = Var.parameter, Var.output
 # The default trajectory: the EVE 2010 member chosen with `spacecosim flyby-search` (docs/trajectories.md).

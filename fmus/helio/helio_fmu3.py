@@ -2,10 +2,9 @@
 hosted by pythonfmu3 (spacecosim_fmukit.fmi3), so that both FMUs compute the same numbers from one declaration.
 """
 
-import helio_fmu
 from pythonfmu3 import Fmi3Slave
 from spacecosim_fmukit.fmi3 import Fmi3Facade
 
 
 class SpacecosimHelio(Fmi3Facade, Fmi3Slave):
-    facade = helio_fmu.SpacecosimHelio
+    facade_module = "helio_fmu"  # its SpacecosimHelio, imported at instantiation

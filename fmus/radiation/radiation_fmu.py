@@ -12,19 +12,21 @@ import math
 import spacecosim_fmukit
 from pythonfmu import Boolean, Fmi2Slave, Real, String
 from spacecosim_fmukit import Var, Variables
-from spacecosim_radiation import (
-    DEFAULT_PARAMETERS,
-    SECONDS_PER_DAY,
-    DoseAccumulator,
-    ExposureLimits,
-    GcrParameters,
-    RadiationEnvironment,
-    RadiationParameterError,
-    RadiationParameters,
-    SolarCycleParameters,
-    SpeParameters,
-    onset_seconds,
-)
+
+with spacecosim_fmukit.host_packages(__file__):  # a package missing from the host: an FMI error naming it
+    from spacecosim_radiation import (
+        DEFAULT_PARAMETERS,
+        SECONDS_PER_DAY,
+        DoseAccumulator,
+        ExposureLimits,
+        GcrParameters,
+        RadiationEnvironment,
+        RadiationParameterError,
+        RadiationParameters,
+        SolarCycleParameters,
+        SpeParameters,
+        onset_seconds,
+    )
 
 _D = DEFAULT_PARAMETERS
 _CYCLE_NAMES = ("solar_cycle23_min_year", "solar_cycle23_max_year", "solar_cycle24_min_year",

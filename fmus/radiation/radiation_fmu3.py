@@ -2,10 +2,9 @@
 hosted by pythonfmu3 (spacecosim_fmukit.fmi3), so that both FMUs compute the same numbers from one declaration.
 """
 
-import radiation_fmu
 from pythonfmu3 import Fmi3Slave
 from spacecosim_fmukit.fmi3 import Fmi3Facade
 
 
 class SpacecosimRadiation(Fmi3Facade, Fmi3Slave):
-    facade = radiation_fmu.SpacecosimRadiation
+    facade_module = "radiation_fmu"  # its SpacecosimRadiation, imported at instantiation

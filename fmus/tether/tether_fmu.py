@@ -18,9 +18,11 @@ from functools import partial
 import spacecosim_fmukit
 from pythonfmu import Boolean, Fmi2Slave, Real, String
 from spacecosim_fmukit import Var, Variables
-from spacecosim_tether import TetherParameters, TetherSimulation
-from spacecosim_tether.entry import EntryFlight, EntryVehicle
-from spacecosim_tether.ephemeris import SolarDistance
+
+with spacecosim_fmukit.host_packages(__file__):  # a package missing from the host: an FMI error naming it
+    from spacecosim_tether import TetherParameters, TetherSimulation
+    from spacecosim_tether.entry import EntryFlight, EntryVehicle
+    from spacecosim_tether.ephemeris import SolarDistance
 
 Parameter, Output = Var.parameter, Var.output
 # Start values of the outputs: 0 here; __init__ then copies the default case at t = 0 (release outputs stay 0

@@ -2,10 +2,9 @@
 hosted by pythonfmu3 (spacecosim_fmukit.fmi3), so that both FMUs compute the same numbers from one declaration.
 """
 
-import tether_fmu
 from pythonfmu3 import Fmi3Slave
 from spacecosim_fmukit.fmi3 import Fmi3Facade
 
 
 class SpacecosimTether(Fmi3Facade, Fmi3Slave):
-    facade = tether_fmu.SpacecosimTether
+    facade_module = "tether_fmu"  # its SpacecosimTether, imported at instantiation

@@ -7,7 +7,9 @@ docs/architecture.md and docs/tps.md.
 import spacecosim_fmukit
 from pythonfmu import Boolean, Fmi2Slave, Integer, Real, String
 from spacecosim_fmukit import Var, Variables
-from spacecosim_tps import CostParameters, TpsZone, kelvin_to_fahrenheit, load_materials
+
+with spacecosim_fmukit.host_packages(__file__):  # a package missing from the host: an FMI error naming it
+    from spacecosim_tps import CostParameters, TpsZone, kelvin_to_fahrenheit, load_materials
 
 Parameter, Input, Output = Var.parameter, Var.input, Var.output
 VARIABLES = Variables(

@@ -2,10 +2,9 @@
 hosted by pythonfmu3 (spacecosim_fmukit.fmi3), so that both FMUs compute the same numbers from one declaration.
 """
 
-import tps_fmu
 from pythonfmu3 import Fmi3Slave
 from spacecosim_fmukit.fmi3 import Fmi3Facade
 
 
 class SpacecosimTps(Fmi3Facade, Fmi3Slave):
-    facade = tps_fmu.SpacecosimTps
+    facade_module = "tps_fmu"  # its SpacecosimTps, imported at instantiation

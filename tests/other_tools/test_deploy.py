@@ -54,11 +54,14 @@ def test_every_builtin_fmu_lists_the_distributions_it_imports_with_the_project_p
         "tether": ["numpy", "pyerfa", "scipy"], "radiation": ["numpy"], "tps": ["numpy", "scipy"],
         "helio": ["lamberthub", "numpy", "pyerfa", "scipy"],
     }
+    modules = {"pyerfa": "erfa"}  # the module each distribution provides, where the names differ
     for name, distributions in expected.items():
         with zipfile.ZipFile(built_fmu(name)) as archive:
             lines = [line for line in archive.read(REQUIREMENTS_ENTRY).decode().splitlines()
                      if line and not line.startswith("#")]
-        assert lines == [pins[d] for d in distributions], name
+        # each line: the pin, then pip's inline comment naming the module it provides (what the FMU names when
+        # a host lacks it: spacecosim_fmukit.host)
+        assert lines == [f"{pins[d]}  # import {modules.get(d, d)}" for d in distributions], name
         assert lines == requirements(builtin_sources()[name])
 
 

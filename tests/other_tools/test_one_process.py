@@ -4,7 +4,7 @@ A pythonfmu FMU runs its Python in the host's interpreter and imports its module
 instantiated again, its FMI 3.0 twin or another FMU bundling the same package runs the modules the first
 instance imported, from that instance's folder (which fmpy's ``simulate_fmu`` deletes after each run). The FMUs
 find their data through each instance's own resource folder (``spacecosim_fmukit.bundled_file``) and keep no
-state in modules, so (docs/other-tools.md, "Several FMUs in one process"):
+state in modules, so (docs/other-tools.md, "fmpy in one process (a notebook)"):
 
 - in one fmpy process (tests/other_tools/one_process.py, one subprocess), each FMU simulates twice, all four in a
   row, and its FMI 3.0 build after its FMI 2.0 twin, with identical numbers (a run of the same code compared

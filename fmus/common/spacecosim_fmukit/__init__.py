@@ -25,6 +25,9 @@
   first instance imported, whose ``__file__`` points into that instance's folder, which the host may have
   deleted since (fmpy's ``simulate_fmu`` does): a façade reads its data through this function, never through
   a module's ``__file__`` or ``importlib.resources``.
+- :func:`host_packages` (``spacecosim_fmukit.host``): a façade imports its physics inside it, so that a package
+  missing from the host's Python fails the instantiation with a message naming the package and the
+  ``pythonfmu deploy`` command.
 
 Bundled into every FMU from this one source (fmus/fmus.toml), so the copy that a process imports first is the
 same code. No class here derives from ``Fmi2Slave``: pythonfmu's C++ side finds the slave class by the literal
@@ -45,8 +48,10 @@ from typing import Any
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, ScalarVariable, String
 
-__all__ = ["ParameterError", "Var", "Variables", "bundled_file", "fast_getters", "full_fmu_state", "get_boolean",
-           "get_integer", "get_real", "get_string"]
+from .host import MissingPackageError, host_packages
+
+__all__ = ["MissingPackageError", "ParameterError", "Var", "Variables", "bundled_file", "fast_getters",
+           "full_fmu_state", "get_boolean", "get_integer", "get_real", "get_string", "host_packages"]
 
 
 # -- declaration ---------------------------------------------------------------------------------------------

@@ -5,7 +5,13 @@ physics — makes both FMUs.
 An FMI 3.0 façade script is two lines of declaration (fmus/<name>/<name>_fmu3.py)::
 
     class SpacecosimTps(Fmi3Facade, Fmi3Slave):
-        facade = tps_fmu.SpacecosimTps
+        facade_module = "tps_fmu"
+
+``facade_module`` names the FMI 2.0 façade's module, whose class of the same name (``tps_fmu.SpacecosimTps``) is
+the façade; it is imported when the FMU is instantiated, not when pythonfmu3 imports the script: pythonfmu3
+0.3.4 crashes its host (a segmentation fault) when the script's import raises, while an exception raised at
+instantiation is an FMI error with the message in the FMU's log, so a package missing from the host is the
+latter (``spacecosim_fmukit.host``). A façade class may also be given directly (``facade = SomeFacade``).
 
 The FMI 3.0 slave creates one instance of the FMI 2.0 façade (``self.model``) and registers each of its
 variables, in its order (the same value references), as the pythonfmu3 variable of the FMI 3.0 type that
@@ -28,6 +34,7 @@ so this is a mixin, not a subclass of ``Fmi3Slave``.
 
 from __future__ import annotations
 
+import importlib
 import struct
 from functools import partial
 from typing import Any, ClassVar
@@ -51,10 +58,17 @@ class Fmi3Facade:
     """Mixin of an FMI 3.0 slave that hosts the FMI 2.0 façade class ``facade`` (see the module docstring)."""
 
     facade: ClassVar[type[pythonfmu.Fmi2Slave]]
+    facade_module: ClassVar[str]
+
+    @classmethod
+    def facade_class(cls) -> type[pythonfmu.Fmi2Slave]:
+        """The FMI 2.0 façade: ``facade``, or the class named like this one in the module ``facade_module``."""
+        given = getattr(cls, "facade", None)
+        return given if given is not None else getattr(importlib.import_module(cls.facade_module), cls.__name__)
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        model = self.model = self.facade(**kwargs)
+        model = self.model = self.facade_class()(**kwargs)
         model.log_queue = _Fmi3Log(self)  # pythonfmu's own attribute: not part of the façade's state
         for attribute in ("author", "description", "version", "copyright", "license"):
             value = getattr(type(model), attribute, None) or getattr(model, attribute, None)
@@ -99,12 +113,12 @@ class Fmi3Facade:
 
     @classmethod
     def _fmu_state_to_bytes(cls, state: tuple[Any, float]) -> bytes:
-        return _TIME.pack(state[1]) + cls.facade._fmu_state_to_bytes(state[0])
+        return _TIME.pack(state[1]) + cls.facade_class()._fmu_state_to_bytes(state[0])
 
     @classmethod
     def _fmu_state_from_bytes(cls, data: bytes) -> tuple[Any, float]:
         data = bytes(data)
-        return cls.facade._fmu_state_from_bytes(data[_TIME.size:]), _TIME.unpack_from(data)[0]
+        return cls.facade_class()._fmu_state_from_bytes(data[_TIME.size:]), _TIME.unpack_from(data)[0]
 
 
 _TIME = struct.Struct("<d")
