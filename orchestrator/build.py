@@ -28,6 +28,7 @@ import sys
 import tempfile
 import tomllib
 import zipfile
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from functools import cache
 from importlib import metadata
@@ -35,7 +36,7 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 from .errors import BuildError
-from .units import BASE_UNITS, si_unit
+from .units import BASE_UNITS, SiUnit, si_unit
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 FMU_SOURCES = REPO_ROOT / "fmus"
@@ -261,8 +262,8 @@ def write_requirements(fmu_path: Path, lines: list[str]) -> None:
         archive.writestr(REQUIREMENTS_ENTRY, text)
 
 
-_ORDER = ["CoSimulation", "ModelExchange", "UnitDefinitions", "TypeDefinitions", "LogCategories",
-          "DefaultExperiment", "VendorAnnotations", "ModelVariables", "ModelStructure"]
+_ORDER = ["ModelExchange", "CoSimulation", "ScheduledExecution", "UnitDefinitions", "TypeDefinitions",
+          "LogCategories", "DefaultExperiment", "VendorAnnotations", "ModelVariables", "ModelStructure"]
 
 
 def _real_variables(root: ElementTree.Element) -> list[tuple[ElementTree.Element, ElementTree.Element]]:
@@ -271,6 +272,28 @@ def _real_variables(root: ElementTree.Element) -> list[tuple[ElementTree.Element
     if root.get("fmiVersion", "").startswith("3."):
         return [(v, v) for v in root.iterfind("ModelVariables/*") if v.tag in ("Float64", "Float32")]
     return [(v, v.find("Real")) for v in root.iter("ScalarVariable") if v.find("Real") is not None]
+
+
+def set_unit_definitions(root: ElementTree.Element, units: Mapping[str, SiUnit | None]) -> None:
+    """Replace the model description's ``UnitDefinitions`` by one ``Unit`` per name of ``units``, in its order,
+    with its SI ``BaseUnit`` where known (FMI 2.0 §2.2.2, FMI 3.0 §2.4.3: value_SI = factor·value + offset,
+    exponents of the SI base units), in the place the FMI schemas give it."""
+    for old in root.findall("UnitDefinitions"):
+        root.remove(old)
+    definitions = ElementTree.Element("UnitDefinitions")
+    for unit, si in units.items():
+        element = ElementTree.SubElement(definitions, "Unit", name=unit)
+        if si is not None:
+            factor, offset, exponents = si
+            base = {name: str(exponents[name]) for name in BASE_UNITS if exponents.get(name)}
+            if factor != 1.0:
+                base["factor"] = repr(factor)
+            if offset:
+                base["offset"] = repr(offset)
+            ElementTree.SubElement(element, "BaseUnit", base)
+    position = sum(1 for child in root if child.tag in _ORDER
+                   and _ORDER.index(child.tag) < _ORDER.index("UnitDefinitions"))
+    root.insert(position, definitions)
 
 
 def write_units(fmu_path: Path) -> None:
@@ -289,22 +312,7 @@ def write_units(fmu_path: Path) -> None:
                 units.append(unit)
     if not units:
         return
-    for old in root.findall("UnitDefinitions"):
-        root.remove(old)
-    definitions = ElementTree.Element("UnitDefinitions")
-    for unit in units:
-        element = ElementTree.SubElement(definitions, "Unit", name=unit)
-        si = si_unit(unit)
-        if si is not None:  # FMI 2.0 §2.2.2: value_SI = factor·value + offset, exponents of the SI base units
-            factor, offset, exponents = si
-            base = {name: str(exponents[name]) for name in BASE_UNITS if exponents.get(name)}
-            if factor != 1.0:
-                base["factor"] = repr(factor)
-            if offset:
-                base["offset"] = repr(offset)
-            ElementTree.SubElement(element, "BaseUnit", base)
-    position = sum(1 for child in root if _ORDER.index(child.tag) < _ORDER.index("UnitDefinitions"))
-    root.insert(position, definitions)
+    set_unit_definitions(root, {unit: si_unit(unit) for unit in units})
     ElementTree.indent(root)
     entries["modelDescription.xml"] = ElementTree.tostring(root, encoding="UTF-8", xml_declaration=True)
     with zipfile.ZipFile(fmu_path, "w", zipfile.ZIP_DEFLATED) as archive:

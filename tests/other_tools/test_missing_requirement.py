@@ -18,6 +18,8 @@ import sysconfig
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from spacecosim_fmukit.host import MissingPackageError, host_packages, missing_package_message, read_requirements
 
 MISSING = ("erfa", "pyerfa")  # the module and the distribution left out
@@ -98,3 +100,14 @@ def test_host_packages_turns_a_missing_module_into_the_message_and_lets_other_er
     assert isinstance(caught.value, ModuleNotFoundError) and caught.value.name == "erfa"
     with pytest.raises(ValueError, match="not an import"), host_packages(facade):
         raise ValueError("not an import")
+
+
+@settings(max_examples=200, deadline=None)
+@given(text=st.text(), module=st.text(min_size=1))
+def test_any_requirements_file_and_module_name_give_one_line_and_no_exception(tmp_path_factory, text, module):
+    """Whatever the FMU's requirements file holds (a foreign FMU's, damaged) and whatever name the import
+    failure carries, the message is built: one line naming the module and the deploy command."""
+    folder = tmp_path_factory.mktemp("req")
+    (folder / "requirements.txt").write_text(text, encoding="utf-8", errors="surrogatepass")
+    message = missing_package_message(module, folder)
+    assert repr(module.split(".")[0]) in message and "pythonfmu deploy -f" in message and "\n" not in message
