@@ -10,6 +10,11 @@ Playback starts shortly (0.3 s) after the first client subscribes to a channel, 
 subscriptions are in place (or, with ``start_paused``, when a client presses play). At the end of the log the
 server stays up (status *Ended*): a seek or play request replays it. The server listens on loopback by default;
 ``serve`` returns when interrupted (Ctrl-C), after stopping it.
+
+Clients may offer the subprotocol ``foxglove.sdk.v1`` (the Foxglove app, the SDK's clients) or
+``foxglove.websocket.v1`` (the same protocol under its first name: ``@foxglove/ws-protocol`` 0.8, Lichtblick):
+the SDK's server listens on a loopback port of its own behind a relay (orchestrator/replay/relay.py) that
+listens where asked and admits both.
 """
 
 from __future__ import annotations
@@ -19,11 +24,14 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from urllib.parse import urlencode
 
 from ..errors import SpacecosimError
 from .reader import LogMessage, RunLog
+from .relay import Relay
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
+APP = "https://app.foxglove.dev"  # the Foxglove web app, which opens a WebSocket data source from its URL
 MIN_SPEED = 0.01
 TIME_BROADCAST_S = 0.05  # wall seconds between broadcasts of the playback time
 MAX_WAIT_S = 0.05  # the player re-checks for pause, seek and speed at least this often
@@ -210,20 +218,29 @@ def serve(log: RunLog, *, host: str = "127.0.0.1", port: int = 8765, speed: floa
 
     try:
         server = foxglove.start_server(
-            name=f"spacecosim replay: {log.run.scenario_name}", host=host, port=port,
+            name=f"spacecosim replay: {log.run.scenario_name}", host="127.0.0.1", port=0,
             capabilities=[Capability.Time, Capability.PlaybackControl], server_listener=Listener(),
             context=context, playback_time_range=(player.start_ns, player.end_ns))
-    except Exception as exc:  # noqa: BLE001 - e.g. the port is taken
-        raise SpacecosimError(f"cannot start the Foxglove WebSocket server on {host}:{port}: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - the SDK's errors are its own types
+        raise SpacecosimError(f"cannot start the Foxglove WebSocket server: {exc}") from None
+    relay = Relay(host, port, server.port)
+    try:
+        relay.start()
+    except OSError as exc:  # e.g. the port is taken
+        server.stop()
+        raise SpacecosimError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
     player.attach(server)
     try:
         if on_ready is not None:
             shown = f"[{host}]" if ":" in host else host
-            on_ready(ServeInfo(host, server.port, f"ws://{shown}:{server.port}", server.app_url()))
+            url = f"ws://{shown}:{relay.port}"
+            app_url = f"{APP}?{urlencode({'ds': 'foxglove-websocket', 'ds.url': url})}"
+            on_ready(ServeInfo(host, relay.port, url, app_url))
         player.run()
     except KeyboardInterrupt:
         pass
     finally:
         player.stop()
+        relay.stop()
         server.stop()
     return player.sent

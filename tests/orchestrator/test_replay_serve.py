@@ -5,6 +5,7 @@ schemas as recorded, subscribes and receives messages; pause, seek and Ctrl-C be
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import signal
 import struct
@@ -16,6 +17,8 @@ from pathlib import Path
 
 import pytest
 from helpers import REPO_ROOT, run_cli
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mcap.reader import make_reader
 
 websockets = pytest.importorskip("websockets")
@@ -158,3 +161,122 @@ def test_serve_refuses_a_file_that_is_not_a_log(tmp_path):
     path.write_bytes(b"")
     done = run_cli("replay", "serve", str(path), "--port", "0", timeout_s=60)
     assert done.returncode == 1 and "is empty (0 bytes)" in done.stderr and "Traceback" not in done.stderr
+
+
+LEGACY = "foxglove.websocket.v1"  # the protocol's first name (@foxglove/ws-protocol 0.8, Lichtblick)
+PLAYBACK_CONTROL = 0x03  # client → server binary opcode (foxglove-sdk's protocol): the request's layout below
+PLAYBACK_STATE = 0x05  # server → client: status u8, current time u64, speed f32, did seek u8, request id
+
+
+def _control(command: int, speed: float, seek_ns: int | None, request_id: str) -> bytes:
+    """A playback control request: command (0 play, 1 pause) u8, speed f32, had seek u8, seek time u64,
+    request id (u32 length, UTF-8), little-endian."""
+    rid = request_id.encode()
+    return struct.pack("<BBfBQI", PLAYBACK_CONTROL, command, speed, seek_ns is not None, seek_ns or 0,
+                       len(rid)) + rid
+
+
+async def _legacy_session(port: int, seek_ns: int, wanted: int):
+    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=[LEGACY], close_timeout=1) as ws:
+        assert ws.subprotocol == LEGACY  # the name the client offered, not the SDK's
+        info, channels, received, states = None, {}, [], []
+        while len(received) < wanted:
+            frame = await asyncio.wait_for(ws.recv(), 20)
+            if isinstance(frame, str):
+                op = json.loads(frame)
+                if op["op"] == "serverInfo":
+                    info = op
+                elif op["op"] == "advertise":
+                    channels.update({c["id"]: c for c in op["channels"]})
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                        {"id": cid, "channelId": cid} for cid in channels]}))
+                    await ws.send(_control(0, 50.0, seek_ns, "play-from"))  # the app's play button after a seek
+            elif frame[0] == PLAYBACK_STATE:
+                status, current, speed, did_seek, length = struct.unpack_from("<BQfBI", frame, 1)
+                states.append((status, current, speed, bool(did_seek), bytes(frame[19:19 + length]).decode()))
+            elif frame[0] == MESSAGE_DATA:
+                subscription, log_time = struct.unpack_from("<IQ", frame, 1)
+                received.append((subscription, log_time, bytes(frame[13:])))
+        await ws.send(_control(1, 50.0, None, "pause"))
+        while not any(s[4] == "pause" for s in states):
+            frame = await asyncio.wait_for(ws.recv(), 20)
+            if isinstance(frame, bytes) and frame[0] == PLAYBACK_STATE:
+                status, current, speed, did_seek, length = struct.unpack_from("<BQfBI", frame, 1)
+                states.append((status, current, speed, bool(did_seek), bytes(frame[19:19 + length]).decode()))
+        return info, channels, received, states
+
+
+def test_a_foxglove_websocket_v1_client_plays_the_log_with_the_playback_controls(log):
+    """A client that offers only the protocol's first name gets the same session: server info, channels,
+    play from a seek (paused server), the messages from there as recorded, pause; a client offering an unknown
+    subprotocol is still refused."""
+    with open(log, "rb") as stream:
+        recorded = [(c.topic, m.log_time, m.data) for _, c, m in make_reader(stream).iter_messages()]
+    seek_ns = recorded[0][1] + 1_000_000_000  # t = 1 s of the 2 s run
+    process, port = _start(log, "--paused")
+    try:
+        info, channels, received, states = asyncio.run(_legacy_session(port, seek_ns, wanted=20))
+
+        async def unknown():
+            with pytest.raises(websockets.exceptions.InvalidStatus, match="400"):
+                async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["other.v1"]):
+                    pass
+
+        asyncio.run(unknown())
+    finally:
+        code, out, err = _stop(process)
+    assert code == 0 and "Traceback" not in err, err
+    assert "playbackControl" in info["capabilities"]
+    assert {c["topic"] for c in channels.values()} == {"/events", "/a"}
+    play = next(s for s in states if s[4] == "play-from")
+    assert play[0] == 0 and play[1] == seek_ns and play[3] and play[2] == 50.0  # playing, from the seek
+    assert next(s for s in states if s[4] == "pause")[0] == 1  # paused
+    by_id = {c["id"]: c["topic"] for c in channels.values()}
+    assert [(by_id[s], t, d) for s, t, d in received] == [m for m in recorded if m[1] >= seek_ns][:20]
+
+
+@settings(max_examples=100, deadline=None)
+@given(head=st.binary(max_size=2000), name=st.sampled_from(["foxglove.sdk.v1", "foxglove.websocket.v1"]))
+def test_the_relay_reads_any_request_head_and_renames_only_the_subprotocol(head, name):
+    """Hostile bytes as an upgrade request's head: ``offered`` never raises, and ``rename_protocol`` changes the
+    subprotocol lines only."""
+    from orchestrator.replay.relay import offered, rename_protocol
+
+    protocols = offered(head)
+    assert all(isinstance(p, str) and p for p in protocols)
+    if protocols:
+        renamed = rename_protocol(head, name)
+        assert offered(renamed) == [name]
+        keep = [line for line in head.split(b"\r\n") if not line.lower().startswith(b"sec-websocket-protocol:")]
+        assert [line for line in renamed.split(b"\r\n")
+                if not line.lower().startswith(b"sec-websocket-protocol:")] == keep
+
+
+def test_the_relay_survives_garbage_and_half_requests_then_serves_a_client():
+    """Connections that send bytes that are no HTTP request, a head cut off, or nothing end quietly; the relay
+    (here in front of a bare foxglove-sdk server) then still admits a foxglove.websocket.v1 client."""
+    import socket
+
+    import foxglove
+
+    from orchestrator.replay.relay import Relay
+
+    server = foxglove.start_server(host="127.0.0.1", port=0)
+    relay = Relay("127.0.0.1", 0, server.port)
+    relay.start()
+    try:
+        for junk in (b"\x00\xff" * 100, b"GET / HTTP/1.1\r\nSec-WebSocket-Protocol: foxglove.websocket.v1\r\n",
+                     b"", b"GET / HTTP/1.1\r\n\r\n", b"x" * 70_000):
+            with socket.create_connection(("127.0.0.1", relay.port), timeout=5) as sock, \
+                    contextlib.suppress(OSError):
+                sock.sendall(junk)
+
+        async def client():
+            async with websockets.connect(f"ws://127.0.0.1:{relay.port}", subprotocols=[LEGACY]) as ws:
+                assert ws.subprotocol == LEGACY
+                assert json.loads(await asyncio.wait_for(ws.recv(), 10))["op"] == "serverInfo"
+
+        asyncio.run(client())
+    finally:
+        relay.stop()
+        server.stop()
