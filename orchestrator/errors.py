@@ -44,6 +44,11 @@ class ScenarioError(SpacecosimError):
         super().__init__(_problem_list(self.problems, "scenario"))
 
 
+class InputKindError(SpacecosimError):
+    """A command was given a path of a kind it does not read (a folder without a system structure, an FMU where a
+    scenario is expected); the one-line message says what it expects."""
+
+
 class BuildError(SpacecosimError):
     """An FMU could not be built from its sources."""
 

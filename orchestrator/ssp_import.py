@@ -2,7 +2,9 @@
 
 An ``.ssp`` package (a zip with ``SystemStructure.ssd`` at its root, SSP 1.0 section 7) becomes the TOML document
 that ``scenario.load_scenario`` validates, so every check and message of a scenario applies to it; the FMUs are
-extracted from the package into a folder and referenced by path. Read:
+extracted from the package into a folder and referenced by path. As libcosim does, the package may also be given
+unzipped — a folder with ``SystemStructure.ssd`` — or as a bare system structure file (``X.ssd``), whose
+references (``resources/helio.fmu``) are then files beside it (``package_files``). Read:
 
 - ``ssd:Component`` (FMU, co-simulation) → ``[fmus.<name>]``; its ``ssd:Connector`` s are checked against the FMU's
   model description (name, type, unit);
@@ -38,7 +40,7 @@ import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 from urllib.parse import unquote, urlparse
 from xml.etree import ElementTree
 
@@ -145,10 +147,11 @@ def _is_identity(factor: float, offset: float) -> bool:
 class _Reader:
     """Walks the SSD, collecting the scenario document, the problems and the notes."""
 
-    def __init__(self, package: Path, archive: zipfile.ZipFile, fmu_dir: Path):
-        self.package = package
-        self.archive = archive
+    def __init__(self, files: PackageFiles, fmu_dir: Path):
+        self.package = files.path
+        self.files = files
         self.fmu_dir = fmu_dir
+        self.unreadable: set[str] = set()  # components named in a problem already (their FMU is missing, …)
         self.problems: list[Problem] = []
         self.notes: list[str] = []
         self.units: dict[str, tuple[float, float, dict[str, int]]] = {}
@@ -156,12 +159,12 @@ class _Reader:
         self.extracted: dict[str, Path] = {}  # package entry → extracted file
         self.base_step_ns: int | None = None
 
-    def problem(self, where: str, message: str, file: str = SSD_NAME) -> None:
-        self.problems.append(Problem(f"{self.package}!{file}", where, message))
+    def problem(self, where: str, message: str, file: str | None = None) -> None:
+        self.problems.append(Problem(self.files.where(file or self.files.ssd), where, message))
 
     def xml(self, name: str, where: str) -> ElementTree.Element | None:
         try:
-            return ElementTree.fromstring(self.archive.read(name))
+            return ElementTree.fromstring(self.files.read(name))
         except KeyError:
             self.problem(where, f"the package has no file {name!r}")
         except ElementTree.ParseError as exc:
@@ -177,7 +180,7 @@ class _Reader:
                 n += 1
                 target = self.fmu_dir / f"{stem}-{n}.fmu"
             self.fmu_dir.mkdir(parents=True, exist_ok=True)
-            with self.archive.open(entry) as source, open(target, "wb") as sink:
+            with self.files.open(entry) as source, open(target, "wb") as sink:
                 shutil.copyfileobj(source, sink)
             self.extracted[entry] = target
         return self.extracted[entry]
@@ -203,7 +206,7 @@ class _Reader:
 
     # -- the document
     def read(self) -> dict[str, Any]:
-        root = self.xml(SSD_NAME, "(package)")
+        root = self.xml(self.files.ssd, "(package)")
         if root is None:
             return {}
         if root.tag != _q("ssd:SystemStructureDescription"):
@@ -211,10 +214,10 @@ class _Reader:
             return {}
         if root.get("version") != "1.0":
             self.notes.append(f"the SSD says version {root.get('version')!r}; it is read as SSP 1.0")
-        variants = sorted(n for n in self.archive.namelist() if n.endswith(".ssd") and "/" not in n
-                          and n != SSD_NAME)
+        variants = self.files.other_ssds()
         if variants:
-            self.notes.append(f"variant system structures not imported (only {SSD_NAME}): {', '.join(variants)}")
+            self.notes.append(f"variant system structures not imported (only {self.files.ssd}): "
+                              f"{', '.join(variants)}")
         self.units = _units(root, "ssd")
         self.unsupported_children(root, {"System", "Units", "DefaultExperiment", "Annotations", "Enumerations"},
                                   "SystemStructureDescription")
@@ -310,6 +313,8 @@ class _Reader:
                     if component is not None:
                         self.components[name] = component
                         taken.add(component.instance)
+                    else:  # its problem is named: what refers to it is not a problem more
+                        self.unreadable.add(name)
                 elif kind in ("System", "SignalDictionaryReference"):
                     self.problem(f"Elements/{kind} {name!r}", f"{prefix}:{kind} is not supported: spacecosim runs "
                                  "flat systems of FMU components (no nested systems, no signal dictionaries)")
@@ -339,9 +344,9 @@ class _Reader:
             source = binding.get("source")
             sets: list[tuple[ElementTree.Element, str]] = []
             if source is not None:
-                base = SSD_NAME
+                base = self.files.ssd
                 if binding.get("sourceBase", "SSD") == "component":
-                    base = component.source if component is not None else SSD_NAME
+                    base = component.source if component is not None else self.files.ssd
                 name = _resource(base, source)
                 root = self.xml(name, here) if name is not None else None
                 if name is None:
@@ -350,7 +355,8 @@ class _Reader:
                     self.problem(here, f"{name} is not an ssv:ParameterSet", file=name)
                 elif root is not None:
                     sets.append((root, name))
-            sets += [(s, SSD_NAME) for s in binding.iterfind("ssd:ParameterValues/ssv:ParameterSet", NAMESPACES)]
+            sets += [(s, self.files.ssd)
+                     for s in binding.iterfind("ssd:ParameterValues/ssv:ParameterSet", NAMESPACES)]
             for parameter_set, file in sets:
                 self.parameter_set(parameter_set, file, here, prefix, component)
 
@@ -363,6 +369,8 @@ class _Reader:
             target = component
             if target is None:  # a system-level name: <component>.<variable>
                 owner = max((c for c in self.components if name.startswith(f"{c}.")), key=len, default=None)
+                if owner is None and any(name.startswith(f"{c}.") for c in self.unreadable):
+                    continue  # a component already named in a problem
                 if owner is None:
                     self.problem(here, "names no component of the system (<component>.<parameter>)", file)
                     continue
@@ -390,7 +398,7 @@ class _Reader:
                 continue
             ends = [self.components.get(start), self.components.get(end)]
             for name, component in zip((start, end), ends, strict=True):
-                if component is None:
+                if component is None and name not in self.unreadable:  # an unreadable one is named already
                     self.problem(where, f"no component named {name!r} in the system")
             if None in ends:
                 continue
@@ -476,9 +484,11 @@ class _Component:
             return None
         reader.unsupported_children(element, {"Connectors", "ParameterBindings", "Annotations"}, where)
         source = element.get("source", "")
-        entry = _resource(SSD_NAME, source)
-        if entry is None or entry not in reader.archive.namelist():
-            reader.problem(where, f"source {source!r} is not a file of the package (the FMU must be inside it)")
+        entry = _resource(reader.files.ssd, source)
+        if entry is None or not reader.files.exists(entry):
+            inside = ("below the folder of the system structure" if isinstance(reader.files, _Folder)
+                      else "inside the package")
+            reader.problem(where, f"source {source!r} is not a file of the package (the FMU must be {inside})")
             return None
         path = reader.extract(entry)
         try:
@@ -618,19 +628,111 @@ def import_ssp(package: str | Path, fmu_dir: str | Path) -> SspImport:
     cannot run as the package means it).
     """
     package, fmu_dir = Path(package), Path(fmu_dir)
+    files = package_files(package)
     try:
-        archive = zipfile.ZipFile(package)
-    except (OSError, zipfile.BadZipFile) as exc:
-        raise SspImportError([Problem(str(package), "(file)", f"not a readable SSP package (zip): {exc}")]) from None
-    with archive:
-        reader = _Reader(package, archive, fmu_dir)
+        reader = _Reader(files, fmu_dir)
         try:
             document = reader.read()
-        except OSError as exc:  # the FMU folder cannot be written
+        except OSError as exc:  # the FMU folder cannot be written (or a file of a folder package read)
             raise SspImportError([Problem(str(package), "(FMUs)", f"cannot extract into {fmu_dir}: {exc}")]) from None
+    finally:
+        files.close()
     if reader.problems:
         raise SspImportError(reader.problems)
     return SspImport(package, document, {c.instance: c.path for c in reader.components.values()}, reader.notes)
+
+
+# ----------------------------------------------------------------------------------------------- the package
+
+
+class _Zip:
+    """The files of an ``.ssp`` package (a zip), by entry name."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        try:
+            self.archive = zipfile.ZipFile(path)
+        except (OSError, zipfile.BadZipFile) as exc:
+            raise SspImportError([Problem(str(path), "(file)", f"not a readable SSP package (zip): {exc}")]) from None
+        self.names = set(self.archive.namelist())
+        self.ssd = SSD_NAME
+
+    def where(self, entry: str) -> str:
+        return f"{self.path}!{entry}"
+
+    def exists(self, entry: str) -> bool:
+        return entry in self.names
+
+    def read(self, entry: str) -> bytes:
+        return self.archive.read(entry)  # KeyError when absent
+
+    def open(self, entry: str) -> BinaryIO:
+        return self.archive.open(entry)
+
+    def other_ssds(self) -> list[str]:
+        return sorted(n for n in self.names if n.endswith(".ssd") and "/" not in n and n != self.ssd)
+
+    def close(self) -> None:
+        self.archive.close()
+
+
+class _Folder:
+    """The files of an unzipped package: a folder with ``SystemStructure.ssd``, or the folder of a bare ``.ssd``
+    file (which is then the system structure, whatever its name)."""
+
+    def __init__(self, root: Path, ssd: str):
+        self.root, self.ssd = root, ssd
+        self.path = root if ssd == SSD_NAME else root / ssd
+
+    def where(self, entry: str) -> str:
+        return str(self.root / entry)
+
+    def exists(self, entry: str) -> bool:
+        return (self.root / entry).is_file()
+
+    def read(self, entry: str) -> bytes:
+        try:
+            return (self.root / entry).read_bytes()
+        except FileNotFoundError:
+            raise KeyError(entry) from None
+
+    def open(self, entry: str) -> BinaryIO:
+        return open(self.root / entry, "rb")
+
+    def other_ssds(self) -> list[str]:
+        return [] if self.ssd != SSD_NAME else sorted(
+            p.name for p in self.root.glob("*.ssd") if p.is_file() and p.name != self.ssd)
+
+    def close(self) -> None:
+        pass
+
+
+PackageFiles = _Zip | _Folder
+
+
+def package_kind(path: Path) -> str | None:
+    """How ``path`` is read as an SSP package: "zip" (``.ssp``), "folder" (a folder with ``SystemStructure.ssd``),
+    "ssd" (a bare ``.ssd``), or None (not an SSP package: a scenario file, or nothing spacecosim reads)."""
+    if path.is_dir():
+        return "folder" if (path / SSD_NAME).is_file() else None
+    suffix = path.suffix.lower()
+    return {".ssp": "zip", ".ssd": "ssd"}.get(suffix)
+
+
+def package_files(path: str | Path) -> PackageFiles:
+    """The files of the SSP package at ``path`` (see ``package_kind``); ``SspImportError`` when it is none."""
+    path = Path(path)
+    kind = package_kind(path)
+    if kind == "zip":
+        return _Zip(path)
+    if kind == "folder":
+        return _Folder(path, SSD_NAME)
+    if kind == "ssd":
+        if not path.is_file():
+            raise SspImportError([Problem(str(path), "(file)", "file not found")])
+        return _Folder(path.parent, path.name)
+    raise SspImportError([Problem(str(path), "(file)", f"not an SSP package: expected an .ssp file, a folder with "
+                                                       f"{SSD_NAME} or an .ssd file")])
 
 
 # ----------------------------------------------------------------------------------------------- TOML
@@ -696,20 +798,64 @@ def write_scenario(imported: SspImport, target: str | Path) -> Path:
 # ----------------------------------------------------------------------------------------------- running
 
 
-def cache_folder(package: Path) -> Path:
-    """Where ``load_ssp`` extracts a package: one folder per package content, shared by the runs of it."""
-    digest = hashlib.sha256(Path(__file__).read_bytes())  # a changed importer writes a new scenario
-    with open(package, "rb") as stream:
+def _hash_file(digest, path: Path) -> None:
+    with open(path, "rb") as stream:
         for block in iter(lambda: stream.read(1 << 20), b""):
             digest.update(block)
-    return Path(tempfile.gettempdir()) / "spacecosim-ssp" / f"{package.stem}-{digest.hexdigest()[:16]}"
+
+
+def cache_folder(package: Path) -> Path:
+    """Where ``load_ssp`` extracts a package: one folder per package content, shared by the runs of it. The
+    content of an unzipped package is its system structure and every file below its folder that the system
+    structure names as a ``source`` (FMUs, parameter sets), by name and bytes."""
+    digest = hashlib.sha256(Path(__file__).read_bytes())  # a changed importer writes a new scenario
+    files = package_files(package)
+    try:
+        if isinstance(files, _Zip):
+            _hash_file(digest, package)
+        else:
+            digest.update(str(files.path.resolve()).encode() + b"\0")
+            ssd = files.read(files.ssd)
+            digest.update(ssd)
+            for entry in _sources(ssd, files.ssd):
+                if files.exists(entry):
+                    digest.update(entry.encode() + b"\0")
+                    _hash_file(digest, files.root / entry)
+    except KeyError:  # no system structure: the import names the problem
+        pass
+    finally:
+        files.close()
+    stem = package.stem if package.is_file() else package.resolve().name
+    return Path(tempfile.gettempdir()) / "spacecosim-ssp" / f"{stem}-{digest.hexdigest()[:16]}"
+
+
+def _sources(ssd: bytes, ssd_entry: str) -> list[str]:
+    """The package entries an SSD's ``source`` attributes name (components, parameter sets), resolved."""
+    try:
+        root = ElementTree.fromstring(ssd)
+    except ElementTree.ParseError:
+        return []
+    found = []
+    for component in root.iter(_q("ssd:Component")):
+        base = _resource(ssd_entry, component.get("source", ""))
+        found.append(base)
+        for binding in component.iter(_q("ssd:ParameterBinding")):
+            if binding.get("source"):
+                relative_to = base if binding.get("sourceBase") == "component" and base else ssd_entry
+                found.append(_resource(relative_to, binding.get("source")))
+    for binding in root.iter(_q("ssd:ParameterBinding")):
+        if binding.get("source") and binding.get("sourceBase", "SSD") != "component":
+            found.append(_resource(ssd_entry, binding.get("source")))
+    return sorted({entry for entry in found if entry})
 
 
 def prepare(package: str | Path) -> tuple[Path, list[str]]:
     """The scenario file of an SSP package (extracted once into ``cache_folder``) and the import's notes."""
     package = Path(package)
-    if not package.is_file():
-        raise SspImportError([Problem(str(package), "(file)", "file not found")])
+    if package_kind(package) is None or not (package.is_file() or package.is_dir()):
+        raise SspImportError([Problem(str(package), "(file)", "file not found" if not package.exists() else
+                                      f"not an SSP package: expected an .ssp file, a folder with {SSD_NAME} or an "
+                                      ".ssd file")])
     folder = cache_folder(package)
     scenario_file = folder / "scenario.toml"
     notes_file = folder / "notes.json"

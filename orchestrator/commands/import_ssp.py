@@ -18,7 +18,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     ".ssv files, DefaultExperiment, libcosim's step annotations) and write it as a scenario that "
                     "`spacecosim run` takes, with the FMUs extracted beside it. What a scenario cannot hold is "
                     "named. `spacecosim run SYSTEM.ssp` runs a package without this step. See docs/other-tools.md.")
-    parser.add_argument("package", type=Path, help="the SSP package (.ssp)")
+    parser.add_argument("package", type=Path,
+                        help="the SSP package: an .ssp file, its unzipped folder, or a system structure (.ssd)")
     parser.add_argument("-o", "--output", type=Path, default=None,
                         help="the scenario file to write (default: <package name>.toml in the current folder)")
     parser.add_argument("--fmu-dir", type=Path, default=None,
@@ -26,8 +27,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=run)
 
 
+def _name(package: Path) -> str:
+    """The default scenario name of a package: the .ssp's or .ssd's stem, the folder's name (a folder's
+    ``SystemStructure.ssd`` is named after its folder)."""
+    if package.is_dir() or package.name == "SystemStructure.ssd":
+        folder = package if package.is_dir() else package.parent
+        return folder.resolve().name or "system"
+    return package.stem
+
+
 def run(args: argparse.Namespace) -> int:
-    target = args.output or Path(f"{args.package.stem}.toml")
+    target = args.output or Path(f"{_name(args.package)}.toml")
     fmu_dir = args.fmu_dir or target.with_name(f"{target.stem}_fmus")
     imported = import_ssp(args.package, fmu_dir)
     write_scenario(imported, target)

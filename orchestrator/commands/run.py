@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from ..checkpoint import Checkpoint, last_checkpoint, require_serializable, scenario_digest
-from ..errors import CheckpointError, RunFailed, RunInterrupted
+from ..errors import CheckpointError, InputKindError, RunFailed, RunInterrupted
 from ..execution import run_scenario
 from ..outcome import RunSummary
 from ..resolver import BuildingResolver
@@ -17,7 +17,8 @@ from ..scenario import Scenario, load_scenario, parse_override
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", type=Path, help="scenario file (TOML) or SSP 1.0 package (.ssp)")
+    parser.add_argument("scenario", type=Path,
+                        help="scenario file (TOML), or an SSP 1.0 package: .ssp, its unzipped folder, or a .ssd")
     parser.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                         help="FMI version of the built-in FMUs the scenario names ('tps'): 2 (default) or 3, their "
                              "pythonfmu3 builds ('tps@fmi3' and 'tps@fmi2' name one version in the scenario)")
@@ -47,15 +48,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def load(args: argparse.Namespace) -> Scenario:
     """The scenario of ``args`` with its ``--set`` overrides, its built-in FMUs built if stale; an SSP package
-    (``.ssp``) is imported first (``orchestrator.ssp_import``), its notes on stderr."""
-    overrides = dict(parse_override(text) for text in args.overrides)
-    if args.scenario.suffix.lower() == ".ssp":
-        from ..ssp_import import load_ssp
+    (``.ssp``, its unzipped folder, or a bare ``.ssd``: ``ssp_import.package_kind``) is imported first, its notes
+    on stderr; a folder without a system structure, or an FMU, is refused in one line (``InputKindError``)."""
+    from ..ssp_import import SSD_NAME, load_ssp, package_kind
 
+    overrides = dict(parse_override(text) for text in args.overrides)
+    if package_kind(args.scenario) is not None:
         scenario, notes = load_ssp(args.scenario, overrides, resolve=BuildingResolver(args.fmi))
         for note in notes:
             print(f"spacecosim {args.command}: note: {note}", file=sys.stderr)
         return scenario
+    if args.scenario.is_dir():
+        raise InputKindError(f"{args.scenario} is a folder without {SSD_NAME}: expected a scenario file (.toml), an "
+                             f"SSP package (.ssp), a folder holding {SSD_NAME}, or a system structure (.ssd)")
+    if args.scenario.suffix.lower() == ".fmu" and args.scenario.is_file():
+        raise InputKindError(f"{args.scenario} is an FMU, not a scenario: name it in a scenario file (.toml), "
+                             f"[fmus.NAME] fmu = \"{args.scenario}\" (docs/orchestrator.md, \"Scenario files\")")
     return load_scenario(args.scenario, overrides, resolve=BuildingResolver(args.fmi))
 
 
@@ -69,11 +77,19 @@ def duration(seconds: float) -> str:
     return text
 
 
+def real_time(speed: float) -> str:
+    """``(13,593× real time)``, ``(2.5× real time)``, ``(0.4× real time)``: simulated seconds per wall second,
+    whole above 100, else to 3 significant digits (a run slower than the clock is not "0×")."""
+    if not speed > 0 or not math.isfinite(speed):
+        return ""
+    return f" ({speed:,.0f}× real time)" if speed >= 100 else f" ({speed:.3g}× real time)"
+
+
 def print_summary(summary: RunSummary, scenario: Scenario, stream=sys.stdout) -> None:
     wall = summary.wall_time_s
     print(f"{summary.scenario}: {summary.status} — {summary.message}", file=stream)
     print(f"  simulated {duration(summary.sim_end_s - summary.sim_start_s)} in {summary.steps} steps, "
-          f"wall {wall:.2f} s ({summary.speed:,.0f}× real time)", file=stream)
+          f"wall {wall:.2f} s{real_time(summary.speed)}", file=stream)
     for line in scenario.report:
         value = summary.outputs.get(str(line.signal))
         text = format(value, line.format) if value is not None and not isinstance(value, str) else str(value)

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 from helpers import REPO_ROOT, run_cli
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from orchestrator.errors import ScenarioError, SspImportError
 from orchestrator.execution import run_scenario
@@ -338,3 +340,69 @@ def test_export_import_round_trip_gives_the_identical_run(tmp_path, name):
     assert (back["status"], back["message"], back["statistics"]["steps"]) == \
            (ours["status"], ours["message"], ours["statistics"]["steps"])
     assert back["outputs"] == ours["outputs"]  # every FMU output at the end, exactly
+
+
+# ------------------------------------------------------------------------------------ unzipped packages
+
+
+def test_an_unzipped_package_and_a_bare_ssd_run_as_the_package_does(tmp_path, oscillator_ssp):
+    """As libcosim does (``CosimExecution.from_ssp_file`` of a folder or of a .ssd): the folder that holds
+    SystemStructure.ssd, or an .ssd file of any name, with its FMUs and parameter sets beside it."""
+    package = oscillator_ssp()
+    folder = tmp_path / "unzipped"
+    with zipfile.ZipFile(package) as archive:
+        archive.extractall(folder)
+    bare = folder / "oscillator_variant.ssd"
+    bare.write_bytes((folder / "SystemStructure.ssd").read_bytes())
+    x1, x2 = jacobi_oscillator(100, 0.01)  # the closed form (module docstring)
+    for source in (package, folder, folder / "SystemStructure.ssd", bare):
+        scenario, _ = load_ssp(source)
+        assert scenario.fmus["b"].parameters == {"b_per_s": -1.0, "x0": 0.0}, source  # from resources/b.ssv
+        summary = run_scenario(scenario, record=False)
+        assert summary.outputs["mass_a.y"] == pytest.approx(x1, rel=1e-13), source
+        assert summary.outputs["b.y"] == pytest.approx(x2, rel=1e-13), source
+    imported = import_ssp(bare, tmp_path / "fmus")
+    assert set(imported.fmus) == {"mass_a", "b"} and all(p.parent == tmp_path / "fmus" for p in imported.fmus.values())
+    done = run_cli("run", f"{folder}/", "--no-record", "-q", "--set", "simulation.stop=0.5")
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
+
+
+def test_a_changed_file_of_an_unzipped_package_is_read_again(tmp_path, oscillator_ssp):
+    """The import of a folder is cached by the content of its system structure and of the files it names."""
+    folder = tmp_path / "unzipped"
+    with zipfile.ZipFile(oscillator_ssp()) as archive:
+        archive.extractall(folder)
+    assert load_ssp(folder)[0].fmus["b"].parameters["x0"] == 0.0
+    (folder / "resources" / "b.ssv").write_text(B_SSV.replace('name="x0"><ssv:Real value="0.0"',
+                                                              'name="x0"><ssv:Real value="0.25"'))
+    assert load_ssp(folder)[0].fmus["b"].parameters["x0"] == 0.25
+
+
+@pytest.mark.parametrize("unzipped", [False, True], ids=["package", "folder"])
+def test_fmus_missing_from_a_package_are_one_problem_each(tmp_path, oscillator_ssp, unzipped):
+    """Both components' FMU is missing: two problems, not also every connection and binding that names them."""
+    source = write_package(tmp_path / "missing.ssp", OSCILLATOR_SSD.format(name="missing", stop="1", step="0.1"),
+                           {"resources/b.ssv": B_SSV})
+    if unzipped:
+        with zipfile.ZipFile(source) as archive:
+            archive.extractall(tmp_path / "missing")
+        source = tmp_path / "missing"
+    with pytest.raises(SspImportError) as caught:
+        load_ssp(source)
+    problems = caught.value.problems
+    assert [p.key for p in problems] == ["Component 'mass a'", "Component 'b'"], problems
+    assert all("source 'resources/linear.fmu' is not a file of the package" in p.message for p in problems)
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.one_of(st.binary(max_size=400), st.text(max_size=400).map(str.encode),
+                      st.sampled_from([OSCILLATOR_SSD.format(name="x", stop="1", step="0.1")]).flatmap(
+                          lambda ssd: st.integers(0, len(ssd)).map(lambda n: ssd[:n].encode()))))
+def test_any_bytes_as_a_bare_ssd_are_read_or_refused_by_name(tmp_path_factory, data):
+    """Hostile input at the new entry point: a bare .ssd of random bytes, text, or the oscillator's cut anywhere
+    (its FMUs absent) ends in the project's error, never a traceback."""
+    folder = tmp_path_factory.mktemp("bare")
+    ssd = folder / "system.ssd"
+    ssd.write_bytes(data)
+    with pytest.raises((SspImportError, ScenarioError)):
+        load_ssp(ssd)
