@@ -23,6 +23,7 @@ COMMAND_MODULES = [
     "orchestrator.commands.build",
     "orchestrator.commands.sweep",
     "orchestrator.commands.table1",
+    "orchestrator.commands.target",
     "orchestrator.commands.radiation_study",
     "orchestrator.commands.replay",
     "orchestrator.commands.export_ssp",
@@ -82,7 +83,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(handler(args) or 0)
     except SpacecosimError as exc:
         print(f"spacecosim {args.command}: error: {exc}", file=sys.stderr)
-        return 1
+        return exc.exit_code
     except KeyboardInterrupt:
         print(f"spacecosim {args.command}: interrupted", file=sys.stderr)
         return 130

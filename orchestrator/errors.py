@@ -16,7 +16,10 @@ if TYPE_CHECKING:  # the summary's module imports the scenario's, which raises t
 
 
 class SpacecosimError(Exception):
-    """Base class of every error this package raises on purpose."""
+    """Base class of every error this package raises on purpose; ``exit_code`` is the CLI's exit status for it
+    (docs/orchestrator.md, "Exit codes")."""
+
+    exit_code = 1
 
 
 @dataclass(frozen=True)
@@ -137,6 +140,17 @@ class SweepError(SpacecosimError):
     def __init__(self, message: str | None = None, *, problems: Sequence[Problem] = (), what: str = "sweep"):
         self.problems = list(problems)
         super().__init__(message if message is not None else _problem_list(self.problems, what))
+
+
+class UsageError(SpacecosimError):
+    """A command's options are malformed or inconsistent (e.g. ``target --vary``/``--achieve``): every problem
+    listed in one message, each with the option it is in; exit code 2, as for argparse's usage errors."""
+
+    exit_code = 2
+
+    def __init__(self, problems: Sequence[Problem], what: str = "options"):
+        self.problems = list(problems)
+        super().__init__(_problem_list(self.problems, what))
 
 
 class CheckpointError(SpacecosimError):
