@@ -63,7 +63,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _number(value: float | None) -> str:
-    return "no value" if value is None else f"{value:.10g}"
+    """Six significant digits: what a user reads (--summary-json and the evaluations table have every digit)."""
+    return "no value" if value is None else f"{value:#.6g}"
 
 
 def print_result(result, stream=sys.stdout) -> None:
@@ -77,21 +78,22 @@ def print_result(result, stream=sys.stdout) -> None:
         bound = result.on_bound()
         for v in result.vary:
             side = f", on its {bound[v.name]} bound" if v.name in bound else ""
-            print(f"    {v.name} = {_number(solution.variables[v.name])}   (bounds {v.low:.10g} … {v.high:.10g}"
+            print(f"    {v.name} = {_number(solution.variables[v.name])}   (bounds {v.low:.6g} … {v.high:.6g}"
                   f"{side})", file=stream)
         for a in result.achieve:
             scaled = solution.scaled_residuals.get(a.output)
-            met = "met" if scaled is not None and abs(scaled) <= 1.0 else "not met"
             residual = solution.residuals.get(a.output)
-            print(f"    {a.output} = {_number(solution.outputs.get(a.output))}   (goal {a.goal:.10g} ± {a.tol:.3g}, "
-                  f"residual {'—' if residual is None else format(residual, '+.3g')}: {met})", file=stream)
+            met = ("met" if scaled is not None and abs(scaled) <= 1.0 else
+                   "no value" if residual is None else f"not met, off by {residual:+.3g}")
+            print(f"    {a.output} = {_number(solution.outputs.get(a.output))}   (goal {a.goal:.10g} ± {a.tol:.3g}: "
+                  f"{met})", file=stream)
     if len(result.roots) > 1 or any(r.status != "converged" for r in result.roots):
         print(f"  roots ({len(result.roots)} found in the scan):", file=stream)
         name = result.vary[0].name
         for i, root in enumerate(result.roots, start=1):
             mark = "  ← the solution" if root.evaluation is solution and solution is not None else ""
             text = "" if root.status == "converged" else f": {root.message}"
-            print(f"    {i}. {name} = {root.value:.10g}  {root.status}{text}{mark}", file=stream)
+            print(f"    {i}. {name} = {root.value:.6g}  {root.status}{text}{mark}", file=stream)
     print(f"  runs: {result.runs} evaluation(s) of this problem; {result.runs_run} run, {result.runs_cached} from "
           f"the cache, in {result.wall_time_s:.1f} s ({result.runner})", file=stream)
     print(f"  evaluations: {result.evaluations_csv}", file=stream)

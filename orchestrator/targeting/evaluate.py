@@ -160,8 +160,9 @@ class RunService:
                              self.folder / "results.csv", self.record)
             report = run_sweep(plan, _Borrowed(self.runner), force=self.force, progress=False,
                                case_timeout_s=self.case_timeout_s)
-            self.ran += report.ran
             self.cached += report.skipped
+            self.ran += sum(1 for r in report.results if r.hash not in self._on_disk and r.status not in
+                            (Status.PENDING, Status.INTERRUPTED))  # the runs that ended, not those cut short
             if self.progress is not None:
                 self.progress.batch(self)
             if report.interrupted:

@@ -8,13 +8,15 @@
   then a bounded Brent minimization of |residual| (``scipy.optimize.minimize_scalar``, method ``bounded``)
   between its neighbours finds the closest point (or a root the scan stepped over, where the residual touches
   zero without changing sign).
-* **Differential corrector** (n variables, m ≥ n goals): ``scipy.optimize.least_squares`` with the Trust Region
-  Reflective method (M. A. Branch, T. F. Coleman, Y. Li, "A Subspace, Interior, and Conjugate Gradient Method for
-  Large-Scale Bound-Constrained Minimization Problems", SIAM J. Sci. Comput. 21(1), 1999), on the residuals
+* **Differential corrector** (n variables, m ≥ n goals): ``scipy.optimize.least_squares`` on the residuals
   (achieved − goal)/tolerance of the variables scaled to [0, 1] by their bounds, with a forward-difference Jacobian
-  whose columns scipy computes through ``workers`` (one batch of runs per Jacobian). With m = n this is a bounded
-  Newton iteration with a trust region, the differential corrector of STK Astrogator and GMAT; with m > n it is
-  the least-squares fit, reported as such.
+  whose columns scipy computes through ``workers`` (one batch of runs per Jacobian), by one of its bounded
+  trust-region methods: ``dogbox`` (default; C. Voglis, I. E. Lagaris, "A Rectangular Trust Region Dogleg Approach
+  for Unconstrained and Bound Constrained Nonlinear Optimization", WSEAS 2004) or ``trf`` (M. A. Branch,
+  T. F. Coleman, Y. Li, "A Subspace, Interior, and Conjugate Gradient Method for Large-Scale Bound-Constrained
+  Minimization Problems", SIAM J. Sci. Comput. 21(1), 1999). With m = n this is a bounded Newton iteration with a
+  trust region, the differential corrector of STK Astrogator and GMAT; with m > n it is the least-squares fit,
+  reported as such.
 
 Both stop at an evaluated point where every goal is within its tolerance; otherwise they report why they
 stopped (docs/targeting.md). A solver runs in a thread of the ``Lockstep`` (lockstep.py); its runs go through
@@ -37,7 +39,7 @@ BRENT_XTOL = 1e-10  # Brent's bracket tolerance, as a fraction of the bounds: a 
 CLOSEST_XATOL = 1e-6  # the closest-point search's tolerance, as a fraction of the bounds
 BOUND_FRACTION = 1e-6  # a variable this close to a bound (fraction of its bounds) sits on it
 ON_BOUND_ITERATIONS = 3  # the corrector stops after this many iterations with a variable on a bound, goals unmet
-INITIAL_OFFSET = 1e-10  # least_squares' TRF starts strictly inside the bounds: a start on a bound moves this much
+INITIAL_OFFSET = 1e-10  # least_squares' trf starts strictly inside the bounds: a start on a bound moves this much
 
 
 class _Met(Exception):  # noqa: N818 - a signal, not an error: an evaluated point meets every goal
@@ -61,14 +63,15 @@ def describe(e: Evaluation | None, problem: TargetProblem) -> str:
     """``tether.e = 0.0357: tether.h = 800.0002 (goal 800 ± 0.0008)``."""
     if e is None:
         return "no point gave a value"
-    point = ", ".join(f"{k} = {v:.10g}" for k, v in e.variables.items())
+    point = ", ".join(f"{k} = {v:.6g}" for k, v in e.variables.items())
     goals = ", ".join(f"{a.output} = {_value(e.outputs.get(a.output))} (goal {a.goal:.10g} ± {a.tol:.3g})"
                       for a in problem.achieve)
     return f"{point}: {goals}"
 
 
 def _value(value: float | None) -> str:
-    return "no value" if value is None else f"{value:.10g}"
+    """Six significant digits (a message's precision; the result keeps every digit)."""
+    return "no value" if value is None else f"{value:#.6g}"
 
 
 # ----------------------------------------------------------------------------------------------- one variable
@@ -115,7 +118,7 @@ def solve_bracket(evaluator: ProblemEvaluator) -> TargetResult:
     changes = f"{len(brackets)} sign change{'s' if len(brackets) != 1 else ''} in the scan"
     if root.status == TargetStatus.CONVERGED:
         converged = [r for r in roots if r.status == TargetStatus.CONVERGED]
-        which = (f"; the root nearest the start ({start:.10g}) of {len(converged)} roots" if len(converged) > 1
+        which = (f"; the root nearest the start ({start:.6g}) of {len(converged)} roots" if len(converged) > 1
                  else "")
         message = f"every goal within its tolerance{which}; {changes}"
     elif root.status == TargetStatus.INTERRUPTED:
@@ -164,15 +167,15 @@ def _refine(evaluator: ProblemEvaluator, lo: Evaluation, hi: Evaluation, number:
                     outputs)
     except _Failed as failed:
         e = failed.evaluation
-        return Root(e.variables[name], TargetStatus.FAILED, f"a run in the bracket [{a:.10g}, {b:.10g}] failed at "
-                    f"{name} = {e.variables[name]:.10g}: {e.error or e.status}", e, bracket, outputs)
+        return Root(e.variables[name], TargetStatus.FAILED, f"a run in the bracket [{a:.6g}, {b:.6g}] failed at "
+                    f"{name} = {e.variables[name]:.6g}: {e.error or e.status}", e, bracket, outputs)
     except Interrupted:
         return Root(a, TargetStatus.INTERRUPTED, "interrupted", None, bracket, outputs)
     best = closest([lo, hi, *seen])
     if not info.converged:
         return Root(best.variables[name], TargetStatus.MAX_ITERATIONS,
                     f"no point within the tolerance after {options.max_iterations} Brent steps in the bracket "
-                    f"[{a:.10g}, {b:.10g}]; closest: {describe(best, problem)}", best, bracket, outputs)
+                    f"[{a:.6g}, {b:.6g}]; closest: {describe(best, problem)}", best, bracket, outputs)
     low_side = [e for e in [lo, *seen] if math.copysign(1, e.signed()) == math.copysign(1, lo.signed())]
     high_side = [e for e in [hi, *seen] if math.copysign(1, e.signed()) != math.copysign(1, lo.signed())]
     left = min(low_side, key=lambda e: abs(e.variables[name] - x))
@@ -221,7 +224,7 @@ def _closest_point(evaluator: ProblemEvaluator, xs: Sequence[float], scan: Seque
     result = empty_result(problem, TargetStatus.UNREACHABLE, "", method, evaluator.evaluations, best)
     bound = result.on_bound().get(vary.name)
     where = f" ({vary.name} on its {bound} bound)" if bound else ""
-    result.message = (f"not reachable within the bounds [{vary.low:.10g}, {vary.high:.10g}] of {vary.name}: no sign "
+    result.message = (f"not reachable within the bounds [{vary.low:.6g}, {vary.high:.6g}] of {vary.name}: no sign "
                       f"change in the scan; closest point found{where}: {describe(best, problem)}" + note)
     return result
 
@@ -229,8 +232,8 @@ def _closest_point(evaluator: ProblemEvaluator, xs: Sequence[float], scan: Seque
 def _interrupted(problem: TargetProblem, method: str, evaluator: ProblemEvaluator,
                  roots: Sequence[Root] = ()) -> TargetResult:
     best = closest(evaluator.evaluations)
-    result = empty_result(problem, TargetStatus.INTERRUPTED, "interrupted: rerun the same command to resume (the "
-                          "runs done are kept)", method, evaluator.evaluations, best)
+    result = empty_result(problem, TargetStatus.INTERRUPTED, "Ctrl-C or SIGTERM; the runs done are kept, and the "
+                          "same command resumes", method, evaluator.evaluations, best)
     result.roots = list(roots)
     return result
 

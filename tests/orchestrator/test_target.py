@@ -167,7 +167,11 @@ def test_the_corrector_stops_on_a_bound_when_the_goal_is_out_of_reach(tmp_path, 
     result = target(oscillator, ["a.x0=-2:2", "b.x0=-2:2"], ["a.y=3:1e-6", "b.y=3:1e-6"], output_dir=tmp_path,
                     workers=2, record=False)
     assert result.status == TargetStatus.UNREACHABLE, result.message
-    assert "not reachable within the bounds" in result.message and result.on_bound()
+    assert "not reachable within the bounds" in result.message and result.on_bound() == {"b.x0": "upper"}
+    # the closest point: b.x0 on its bound, a.x0 the least-squares solution of the linear map with b.x0 = 2
+    matrix = jacobi_map(1.0)
+    column, rest = matrix[:, 0], np.array([3.0, 3.0]) - 2.0 * matrix[:, 1]
+    assert result.values["a.x0"] == pytest.approx(column @ rest / (column @ column), abs=1e-6)
 
 
 # ----------------------------------------------------------------------------------------------- cache, Dask
@@ -234,7 +238,10 @@ def test_table1_ea_rows_recover_the_printed_eccentricity(tmp_path):
         overrides = {"tether.payload_mass_kg": float(row["payload_mass_kg"]), "tether.scheme": "EA",
                      "tether.tether_length_km": float(row["tether_length_km"]),
                      "tether.predeployment_true_anomaly_deg": float(row["predeployment_true_anomaly_deg"]),
-                     "tether.release_orbits": float(row["release_orbits"])}
+                     "tether.release_orbits": float(row["release_orbits"]),
+                     # the same Table 1 outputs to the last digit for steps of 1–60 s (scenarios/table1_case.toml),
+                     # and the FMU in the case's own process (a fresh one): cheaper runs, the same numbers
+                     "simulation.step": 60.0, "simulation.isolation": "none"}
         problems.append(make_problem(TABLE1_CASE, {"tether.start_eccentricity": (0.8 * e, 1.2 * e)},
                                      {"tether.payload_release_altitude_km": (float(row["payload_altitude_km"]), 0.01)},
                                      overrides=overrides, options=TargetOptions(scan_points=3), name=f"row{row['row']}",
