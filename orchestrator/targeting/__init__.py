@@ -62,8 +62,8 @@ def target_many(problems: Sequence[TargetProblem], *, output_dir: str | Path | N
     through one runner into ``output_dir/runs`` (shared: a point two problems need runs once). Each problem's
     evaluations go to ``evaluations_csv[i]`` (default ``output_dir/evaluations-<name>.csv``)."""
     from ..sweep.engine import DaskRunner, LocalRunner
-    from .evaluate import ProblemEvaluator, RunService
-    from .lockstep import Lockstep
+    from .evaluate import ProblemEvaluator, RunService, record_solutions
+    from .lockstep import Interrupted, Lockstep
     from .progress import TargetProgress
     from .solve import run_all
 
@@ -80,6 +80,11 @@ def target_many(problems: Sequence[TargetProblem], *, output_dir: str | Path | N
     evaluators = [ProblemEvaluator(problem, lockstep) for problem in problems]
     try:
         results = run_all(lockstep, evaluators)
+        if record and not lockstep.interrupted:
+            try:
+                record_solutions(service, evaluators, [r.solution for r in results])
+            except (Interrupted, KeyboardInterrupt):
+                pass  # the solutions stand; their logs are written by the next run
     finally:
         bar.close()
         service.close()

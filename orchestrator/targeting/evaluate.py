@@ -131,15 +131,18 @@ class RunService:
         self.progress = progress
         self.ran = self.cached = 0
         self._known: dict[str, CaseResult] = {}
-        self._on_disk = set() if force else set(ResultStore(self.folder).finished())
+        self._on_disk = set(ResultStore(self.folder).finished())
         self._resolvers: dict[int, MappedResolver] = {}
 
     def close(self) -> None:
         self.runner.close()
 
-    def run(self, items: Sequence[tuple[TargetProblem, Mapping[str, float]]]) -> list[tuple[CaseResult, str]]:
+    def run(self, items: Sequence[tuple[TargetProblem, Mapping[str, float]]], *,
+            again: bool = False) -> list[tuple[CaseResult, str]]:
         """The result of each (problem, point) and where it came from (``RUN``, ``CACHE`` or ``REPEAT``); runs the
-        new ones as one sweep. Raises ``Interrupted`` when the sweep was interrupted."""
+        new ones as one sweep (``again``: every one, even those run or recorded before). Raises ``Interrupted``
+        when the sweep was interrupted."""
+        force = self.force or again
         chosen: list[str | CaseResult] = []  # a case hash, or a result made here
         batch: dict[str, ValidatedCase] = {}
         for problem, point in items:
@@ -151,17 +154,17 @@ class RunService:
                 continue
             digest = case_hash(scenario)
             chosen.append(digest)
-            if digest not in self._known and digest not in batch:
+            if (again or digest not in self._known) and digest not in batch:
                 batch[digest] = ValidatedCase(Case(f"e-{digest}", dict(overrides), where=f"point {point}"), scenario)
         this_batch: dict[str, CaseResult] = {}
         if batch:
             outputs = tuple(dict.fromkeys(a.output for problem, _ in items for a in problem.achieve))
             plan = SweepPlan(SweepSpec("target", outputs), list(batch.values()), self.folder,
                              self.folder / "results.csv", self.record)
-            report = run_sweep(plan, _Borrowed(self.runner), force=self.force, progress=False,
+            report = run_sweep(plan, _Borrowed(self.runner), force=force, progress=False,
                                case_timeout_s=self.case_timeout_s)
             self.cached += report.skipped
-            self.ran += sum(1 for r in report.results if r.hash not in self._on_disk and r.status not in
+            self.ran += sum(1 for r in report.results if (force or r.hash not in self._on_disk) and r.status not in
                             (Status.PENDING, Status.INTERRUPTED))  # the runs that ended, not those cut short
             if self.progress is not None:
                 self.progress.batch(self)
@@ -176,7 +179,7 @@ class RunService:
             if isinstance(entry, CaseResult):
                 answers.append((entry, RUN))
             elif entry in this_batch:
-                answers.append((this_batch[entry], CACHE if entry in self._on_disk else RUN))
+                answers.append((this_batch[entry], CACHE if entry in self._on_disk and not force else RUN))
             else:
                 answers.append((self._known[entry], REPEAT))
         return answers
@@ -234,3 +237,15 @@ class ProblemEvaluator:
                                 result.log_path, bracket)
         self.evaluations.append(evaluation)
         self._by_point[key] = evaluation
+
+
+def record_solutions(service: RunService, evaluators: Sequence[ProblemEvaluator],
+                     solutions: Sequence[Evaluation | None]) -> None:
+    """Run each solution once more, recorded, where its log is missing (its run came from a record written with
+    ``--no-record``, or its log was deleted): the solution's run is always recorded. Sets ``Evaluation.log``."""
+    wanted = [(evaluator, e) for evaluator, e in zip(evaluators, solutions, strict=True)
+              if e is not None and e.hash and not (e.log and Path(e.log).is_file())]
+    if wanted:
+        answers = service.run([(evaluator.problem, e.variables) for evaluator, e in wanted], again=True)
+        for (_, e), (result, _) in zip(wanted, answers, strict=True):
+            e.log = result.log_path

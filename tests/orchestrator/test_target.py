@@ -183,6 +183,10 @@ def test_a_rerun_resumes_from_the_cache(tmp_path, decay, monkeypatch):
     assert full.converged and full.runs_run == full.runs and full.runs_cached == 0
     again = target(decay, output_dir=tmp_path / "a", **options)
     assert (again.runs_run, again.runs_cached) == (0, full.runs) and again.values == full.values
+    # the solution's run is always recorded: with logs asked for, the one run without a log runs again
+    recorded = target(decay, output_dir=tmp_path / "a", **{**options, "record": True})
+    assert (recorded.runs_run, recorded.runs_cached) == (1, full.runs) and recorded.values == full.values
+    assert Path(recorded.solution.log).is_file() and not list((tmp_path / "a" / "runs").glob("*.mcap"))[1:]
 
     # Ctrl-C after the first batch (the scan): what ran is kept, the rerun runs only the rest
     real_run, calls = RunService.run, []
