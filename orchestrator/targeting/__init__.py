@@ -9,6 +9,7 @@ See docs/targeting.md. Nothing heavy is imported until a targeting runs (scipy a
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -81,10 +82,8 @@ def target_many(problems: Sequence[TargetProblem], *, output_dir: str | Path | N
     try:
         results = run_all(lockstep, evaluators)
         if record and not lockstep.interrupted:
-            try:
+            with contextlib.suppress(Interrupted, KeyboardInterrupt):  # the solutions stand; the next run logs them
                 record_solutions(service, evaluators, [r.solution for r in results])
-            except (Interrupted, KeyboardInterrupt):
-                pass  # the solutions stand; their logs are written by the next run
     finally:
         bar.close()
         service.close()
