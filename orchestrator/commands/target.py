@@ -102,9 +102,12 @@ def print_result(result, stream=sys.stdout) -> None:
 
 
 def target_command(args: argparse.Namespace) -> int:
-    from ..targeting import TargetStatus, target
+    from ..targeting import TargetStatus, check_writable, target
 
     overrides = dict(parse_override(text) for text in args.overrides)
+    given = {"-o": args.output_dir / "runs" if args.output_dir else None, "--evaluations": args.evaluations,
+             "--summary-json": args.summary_json}
+    check_writable({option: path for option, path in given.items() if path is not None})
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     result = target(args.scenario, args.vary, args.achieve, overrides=overrides, method=args.method,
                     scan_points=args.scan_points, max_iterations=args.max_iterations, diff_step=args.diff_step,

@@ -10,17 +10,48 @@ See docs/targeting.md. Nothing heavy is imported until a targeting runs (scipy a
 from __future__ import annotations
 
 import contextlib
+import os
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from ..errors import Problem, UsageError
 from ..resolver import BuildingResolver, Resolver
-from ..scenario import Value
+from ..scenario import COMMAND_LINE, Value
 from .result import TargetResult, TargetStatus, write_evaluations
 from .spec import Achieve, TargetOptions, TargetProblem, Vary, make_problem
 
-__all__ = ["Achieve", "TargetOptions", "TargetProblem", "TargetResult", "TargetStatus", "Vary", "make_problem",
-           "target", "target_many"]
+__all__ = ["Achieve", "TargetOptions", "TargetProblem", "TargetResult", "TargetStatus", "Vary", "check_writable",
+           "make_problem", "target", "target_many"]
+
+
+def check_writable(paths: Mapping[str, Path]) -> None:
+    """Before anything runs, and creating nothing: the folder of ``-o`` and each file (``{option: path}``) can be
+    written (the nearest existing folder above is writable, a file is no folder, a folder no file); one
+    ``UsageError`` lists those that cannot."""
+    problems = []
+    for option, path in paths.items():
+        why = _unwritable(Path(path), folder=option == "-o")
+        if why:
+            problems.append(Problem(COMMAND_LINE, option, f"cannot write {path}: {why}"))
+    if problems:
+        raise UsageError(problems, "output options")
+
+
+def _unwritable(path: Path, folder: bool) -> str:
+    try:
+        if path.exists() and path.is_dir() != folder:
+            return "it is a folder" if not folder else "it is a file"
+        above = path.parent
+        while not above.exists() and above != above.parent:
+            above = above.parent
+        if not above.is_dir():
+            return f"{above} is not a folder"
+        if not os.access(above, os.W_OK | os.X_OK):
+            return f"{above} is not writable"
+    except (OSError, ValueError) as exc:  # a name too long, a NUL byte
+        return str(exc)
+    return ""
 
 
 def default_output_dir(problem: TargetProblem) -> Path:
@@ -74,6 +105,7 @@ def target_many(problems: Sequence[TargetProblem], *, output_dir: str | Path | N
     folder = (Path(output_dir) if output_dir is not None else default_output_dir(problems[0])).resolve()
     tables = [Path(p) for p in evaluations_csv] if evaluations_csv is not None else [
         folder / f"evaluations-{p.name or i + 1}.csv" for i, p in enumerate(problems)]
+    check_writable({"-o": folder / "runs", **{f"--evaluations {t}": t for t in tables}})
     runner = DaskRunner(scheduler) if scheduler else LocalRunner(workers)
     bar = TargetProgress(problems[0].name if len(problems) == 1 else f"{len(problems)} problems", enabled=progress)
     service = RunService(runner, folder, record=record, force=force, case_timeout_s=case_timeout_s, progress=bar)

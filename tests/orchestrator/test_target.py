@@ -277,6 +277,11 @@ def test_the_command_prints_the_solution_and_writes_the_summary(tmp_path, decay,
     code = main(["target", str(decay), "--vary", "lin.x0=0:0.5", "--achieve", "lin.y=0.5", "-o", str(tmp_path),
                  "--scan", "2", "--no-record", "-q"])
     assert code == 1 and "unreachable — not reachable within the bounds" in capsys.readouterr().out
+    code = main(["target", str(decay), "--vary", "lin.x0=0:3", "--achieve", "lin.y=0.5", "-o", str(tmp_path / "o"),
+                 "--summary-json", str(tmp_path), "--evaluations", str(tmp_path)])  # folders, not files
+    err = capsys.readouterr().err
+    assert code == 2 and "2 problems in the output options" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists() or not list((tmp_path / "o").rglob("*.json"))
 
 
 BAD = [
