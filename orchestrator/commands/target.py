@@ -63,8 +63,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _number(value: float | None) -> str:
-    """Six significant digits: what a user reads (--summary-json and the evaluations table have every digit)."""
-    return "no value" if value is None else f"{value:#.6g}"
+    """Five significant digits: what a user reads (--summary-json and the evaluations table have every digit)."""
+    return "no value" if value is None else f"{value:#.5g}"
 
 
 def print_result(result, stream=sys.stdout) -> None:
@@ -93,7 +93,7 @@ def print_result(result, stream=sys.stdout) -> None:
         for i, root in enumerate(result.roots, start=1):
             mark = "  ← the solution" if root.evaluation is solution and solution is not None else ""
             text = "" if root.status == "converged" else f": {root.message}"
-            print(f"    {i}. {name} = {root.value:.6g}  {root.status}{text}{mark}", file=stream)
+            print(f"    {i}. {name} = {_number(root.value)}  {root.status}{text}{mark}", file=stream)
     print(f"  runs: {result.runs} evaluation(s) of this problem; {result.runs_run} run, {result.runs_cached} from "
           f"the cache, in {result.wall_time_s:.1f} s ({result.runner})", file=stream)
     print(f"  evaluations: {result.evaluations_csv}", file=stream)

@@ -63,15 +63,15 @@ def describe(e: Evaluation | None, problem: TargetProblem) -> str:
     """``tether.e = 0.0357: tether.h = 800.0002 (goal 800 ± 0.0008)``."""
     if e is None:
         return "no point gave a value"
-    point = ", ".join(f"{k} = {v:.6g}" for k, v in e.variables.items())
+    point = ", ".join(f"{k} = {_value(v)}" for k, v in e.variables.items())
     goals = ", ".join(f"{a.output} = {_value(e.outputs.get(a.output))} (goal {a.goal:.10g} ± {a.tol:.3g})"
                       for a in problem.achieve)
     return f"{point}: {goals}"
 
 
 def _value(value: float | None) -> str:
-    """Six significant digits (a message's precision; the result keeps every digit)."""
-    return "no value" if value is None else f"{value:#.6g}"
+    """Five significant digits (a message's precision; the result keeps every digit)."""
+    return "no value" if value is None else f"{value:#.5g}"
 
 
 # ----------------------------------------------------------------------------------------------- one variable
@@ -168,7 +168,7 @@ def _refine(evaluator: ProblemEvaluator, lo: Evaluation, hi: Evaluation, number:
     except _Failed as failed:
         e = failed.evaluation
         return Root(e.variables[name], TargetStatus.FAILED, f"a run in the bracket [{a:.6g}, {b:.6g}] failed at "
-                    f"{name} = {e.variables[name]:.6g}: {e.error or e.status}", e, bracket, outputs)
+                    f"{name} = {_value(e.variables[name])}: {e.error or e.status}", e, bracket, outputs)
     except Interrupted:
         return Root(a, TargetStatus.INTERRUPTED, "interrupted", None, bracket, outputs)
     best = closest([lo, hi, *seen])

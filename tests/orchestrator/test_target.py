@@ -210,7 +210,7 @@ def test_on_a_dask_local_cluster_it_reaches_the_closed_form(tmp_path, oscillator
     from distributed import LocalCluster
 
     expected = np.linalg.solve(jacobi_map(1.0), [0.3, -0.8])
-    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=":0") as cluster:
         result = target(oscillator, ["a.x0=-2:2", "b.x0=-2:2"], ["a.y=0.3:1e-9", "b.y=-0.8:1e-9"], record=False,
                         output_dir=tmp_path, scheduler=cluster.scheduler_address)
     assert result.runner.startswith("Dask") and result.runs_run == result.runs
