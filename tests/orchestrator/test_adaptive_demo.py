@@ -27,8 +27,9 @@ from helpers import REPO_ROOT, run_cli
 REFERENCE_0_5_S = {"tps.peak_heat_flux_W_per_m2": 719573.7742360688, "tps.heat_load_J_per_m2": 1108573683.4811823,
                    "tether.rlv_perigee_altitude_km": 105.92084537719191, "sim_end_s": 101756.5}
 FIXED_2_S_STEPS = 50879
-END_OF_ENTRY_FLOOR_S = 60.0
-"""The demo's end of entry moves by up to this under 1e-12 perturbations (docs/sensitivity.md)."""
+END_OF_ENTRY_FLOOR_S = 64.0
+"""Twice the range of the demo's end of entry over 16 members perturbed by 1e-12 (32 s, docs/sensitivity.md): a
+member of that ensemble may lie at either end of it, the reference at the other."""
 ENSEMBLE = (("tether.start_eccentricity", 0.0356, 1e-12), ("tether.payload_mass_kg", 4000.0, -1e-12),
             ("tether.tether_length_km", 62.2, 1e-12))
 """Members: one parameter of the demo scaled by (1 + relative size) each."""
