@@ -9,11 +9,10 @@ import sys
 from pathlib import Path
 
 from ..checkpoint import Checkpoint, last_checkpoint, require_serializable, scenario_digest
-from ..errors import CheckpointError, InputKindError, RunFailed, RunInterrupted
+from ..errors import CheckpointError, RunFailed, RunInterrupted
 from ..execution import run_scenario
 from ..outcome import RunSummary
-from ..resolver import BuildingResolver
-from ..scenario import Scenario, load_scenario, parse_override
+from ..scenario import Scenario, parse_override
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
@@ -48,23 +47,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def load(args: argparse.Namespace) -> Scenario:
     """The scenario of ``args`` with its ``--set`` overrides, its built-in FMUs built if stale; an SSP package
-    (``.ssp``, its unzipped folder, or a bare ``.ssd``: ``ssp_import.package_kind``) is imported first, its notes
-    on stderr; a folder without a system structure, or an FMU, is refused in one line (``InputKindError``)."""
-    from ..ssp_import import SSD_NAME, load_ssp, package_kind
+    (``.ssp``, its unzipped folder, or a bare ``.ssd``) is imported first, its notes on stderr; a folder without a
+    system structure, or an FMU, is refused in one line (``InputKindError``): ``api.runs.load_source``, which
+    ``orchestrator.run`` loads through too."""
+    from ..api.runs import load_source
 
     overrides = dict(parse_override(text) for text in args.overrides)
-    if package_kind(args.scenario) is not None:
-        scenario, notes = load_ssp(args.scenario, overrides, resolve=BuildingResolver(args.fmi))
-        for note in notes:
-            print(f"spacecosim {args.command}: note: {note}", file=sys.stderr)
-        return scenario
-    if args.scenario.is_dir():
-        raise InputKindError(f"{args.scenario} is a folder without {SSD_NAME}: expected a scenario file (.toml), an "
-                             f"SSP package (.ssp), a folder holding {SSD_NAME}, or a system structure (.ssd)")
-    if args.scenario.suffix.lower() == ".fmu" and args.scenario.is_file():
-        raise InputKindError(f"{args.scenario} is an FMU, not a scenario: name it in a scenario file (.toml), "
-                             f"[fmus.NAME] fmu = \"{args.scenario}\" (docs/orchestrator.md, \"Scenario files\")")
-    return load_scenario(args.scenario, overrides, resolve=BuildingResolver(args.fmi))
+    return load_source(args.scenario, overrides, fmi=args.fmi,
+                       note=lambda note: print(f"spacecosim {args.command}: note: {note}", file=sys.stderr))
 
 
 def duration(seconds: float) -> str:

@@ -17,7 +17,8 @@ from .spec import SweepSpec, parse_spec
 RESULTS_FILE = "results.csv"
 
 
-def make_plan(scenario_path: Path, *, cases_file: Path | None = None, grid: Sequence[str] = (),
+def make_plan(scenario_path: Path, *, cases_file: Path | None = None,
+              grid: Sequence[str] | Mapping[str, Sequence[Value]] = (),
               random_count: int | None = None, seed: int = 0, overrides: Mapping[str, Value] | None = None,
               cases: Sequence[Case] | None = None, output_dir: Path | None = None, results_path: Path | None = None,
               outputs: Sequence[str] | None = None, record: bool = True,
@@ -25,9 +26,10 @@ def make_plan(scenario_path: Path, *, cases_file: Path | None = None, grid: Sequ
     """Build and validate a sweep of ``scenario_path``.
 
     Cases are the Cartesian product of ``cases_file`` rows, ``grid`` points and ``random_count`` draws (those
-    given); with none of them, the scenario's ``[sweep] cases`` and ``[sweep.grid]``; ``cases`` gives them
-    ready-made instead. ``overrides`` apply to every case (a case's own value wins). Raises ``ScenarioError``
-    for a bad base scenario and one ``SweepError`` listing every bad case otherwise.
+    given; ``grid`` as ``--grid`` texts ``KEY=V1,V2`` or a mapping ``{key: [values]}``); with none of them,
+    the scenario's ``[sweep] cases`` and ``[sweep.grid]``; ``cases`` gives them ready-made instead.
+    ``overrides`` apply to every case (a case's own value wins). Raises ``ScenarioError`` for a bad base
+    scenario and one ``SweepError`` listing every bad case otherwise.
 
     The FMUs are resolved (built if stale) once, for the base scenario, by ``resolve`` (the command's resolver;
     a new ``BuildingResolver`` by default); the cases are validated with the paths found then.
@@ -42,7 +44,8 @@ def make_plan(scenario_path: Path, *, cases_file: Path | None = None, grid: Sequ
         csv_path = cases_file if from_command_line else spec.cases_file
         csv_cases = cases_from_csv(Path(csv_path), base, problems) if csv_path is not None else []
         if from_command_line:
-            grid_cases = cases_from_grid(parse_grid(grid, problems), base, COMMAND_LINE, problems) if grid else []
+            points = grid if isinstance(grid, Mapping) else parse_grid(grid, problems)
+            grid_cases = cases_from_grid(points, base, COMMAND_LINE, problems) if grid else []
         else:
             grid_cases = cases_from_grid(spec.grid, base, str(base.file), problems) if spec.grid else []
         random_cases = []
