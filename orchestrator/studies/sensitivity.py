@@ -29,7 +29,6 @@ import fnmatch
 import math
 import random as stdrandom
 import statistics
-import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -434,7 +433,7 @@ def sensitivity(scenario_path: str | Path, *, members: int = DEFAULT_MEMBERS, re
     plan = plan_sensitivity(scenario_path, members=members, relative=relative, seed=seed, vary=vary,
                             overrides=overrides, output_dir=output_dir, record=record)
     runner = DaskRunner(scheduler) if scheduler else LocalRunner(workers)
-    return run_sensitivity(plan, runner, force=force, progress=progress and sys.stderr.isatty())
+    return run_sensitivity(plan, runner, force=force, progress=progress)
 
 
 __all__ = ["DEFAULT_MEMBERS", "DEFAULT_RELATIVE", "Member", "Parameter", "SensitivityPlan", "SensitivityResult",

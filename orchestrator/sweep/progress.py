@@ -1,11 +1,11 @@
-"""Progress of a sweep on a terminal: cases done, failed, estimated time left (tqdm); quiet when not a terminal."""
+"""Progress of a sweep on a terminal or in a notebook: cases done, failed, estimated time left (tqdm); quiet
+elsewhere."""
 
 from __future__ import annotations
 
 import sys
 
-from tqdm import tqdm
-
+from ..progress import interactive, make_bar
 from .results import CaseResult
 
 
@@ -16,8 +16,8 @@ class SweepProgress:
         self.done = 0
         self.failed = 0
         self._bar = None
-        if enabled and sys.stderr.isatty() and total > 0:
-            self._bar = tqdm(total=total, desc=name, unit="case", dynamic_ncols=True, file=sys.stderr,
+        if enabled and interactive() and total > 0:
+            self._bar = make_bar(total=total, desc=name, unit="case", dynamic_ncols=True, file=sys.stderr,
                              bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} cases{postfix} "
                                         "[{elapsed}<{remaining}]")
             self._bar.set_postfix_str("0 failed", refresh=True)

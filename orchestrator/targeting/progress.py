@@ -11,10 +11,10 @@ class TargetProgress:
     def __init__(self, name: str, enabled: bool = True):
         self._bar = None
         self.batches = 0
-        if enabled and sys.stderr.isatty():
-            from tqdm import tqdm
+        from ..progress import interactive, make_bar
 
-            self._bar = tqdm(total=None, desc=f"target {name}", unit="run", dynamic_ncols=True, file=sys.stderr,
+        if enabled and interactive():
+            self._bar = make_bar(total=None, desc=f"target {name}", unit="run", dynamic_ncols=True, file=sys.stderr,
                              bar_format="{desc}: {n} runs{postfix} [{elapsed}]")
 
     def batch(self, service) -> None:
