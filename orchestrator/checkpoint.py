@@ -10,6 +10,11 @@ non-finite) and a digest of the scenario.
 run does, restores the last checkpoint of LOG into them and runs on into a new log: the results are those of
 the run that was never interrupted, bit for bit (tests/orchestrator/test_checkpoint.py). Attachments are read
 record by record, so a log cut short by a crash or a kill still gives its last complete checkpoint.
+
+Every checkpoint read is checked against its attachment's CRC-32 (MCAP: over every field of the record before
+it; the writer always fills it in), and its name against the time it holds. A damaged checkpoint is never
+used: the run resumes from the last one before it that is intact, and ``find_checkpoint`` says so in a note;
+a log whose checkpoints are all damaged is refused (``CheckpointError``).
 """
 
 from __future__ import annotations
@@ -17,20 +22,22 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import os
+import struct
+import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.exceptions import McapError
-from mcap.records import Attachment
-from mcap.stream_reader import StreamReader
-
 from .errors import CheckpointError
-from .scenario import Scenario
+from .scenario import NS_PER_S, Scenario
 
 MEDIA_TYPE = "application/vnd.spacecosim.checkpoint+json"
 NAME_PREFIX = "checkpoint/"
 FORMAT = 1
+MAGIC = b"\x89MCAP0\r\n"
+_RECORD = struct.Struct("<BQ")  # an MCAP record's opcode and length
+_ATTACHMENT, _DATA_END, _FOOTER = 0x09, 0x0F, 0x02
 
 
 @dataclass
@@ -49,9 +56,11 @@ class Checkpoint:
     warnings: list[str] = field(default_factory=list)
     waiting_triggers: list[int] = field(default_factory=list)  # indices of the 'when' events not applied yet
     format: int = FORMAT
+    source: Path | None = field(default=None, compare=False)  # the log it was read from (not stored)
 
     def to_bytes(self) -> bytes:
         data = asdict(self)
+        del data["source"]
         data["slaves"] = {name: base64.b64encode(state).decode("ascii") for name, state in self.slaves.items()}
         data["ports"] = [[_encode(value) for value in values] for values in self.ports]
         return json.dumps(data).encode("utf-8")
@@ -95,18 +104,106 @@ def require_serializable(scenario: Scenario) -> None:
 
 
 def last_checkpoint(log: Path) -> Checkpoint:
-    """The last complete checkpoint in a log (also one cut short); ``CheckpointError`` if it has none."""
-    found = None
+    """The last intact checkpoint in a log (also one cut short); ``CheckpointError`` if it has none."""
+    return find_checkpoint(log)[0]
+
+
+@dataclass(frozen=True)
+class _Found:
+    """One checkpoint attachment of a log: its name and place, and its data or what is wrong with it."""
+
+    name: str
+    offset: int
+    data: bytes | None
+    damage: str = ""
+
+
+def find_checkpoint(log: Path) -> tuple[Checkpoint, list[str]]:
+    """The last intact checkpoint of a log and the notes on the damaged ones after it (each named, with why
+    it cannot be used); ``CheckpointError`` when the log has no checkpoint, or none intact."""
+    found = _checkpoint_attachments(Path(log))
+    if not found:
+        raise CheckpointError(f"{log}: the log has no checkpoint (run with --checkpoint-every SECONDS)")
+    damaged: list[str] = []
+    for entry in reversed(found):
+        where = f"{log}: {entry.name or 'a checkpoint'} (byte {entry.offset})"
+        if entry.data is not None:
+            try:
+                checkpoint = Checkpoint.from_bytes(entry.data, where)
+                if entry.name != f"{NAME_PREFIX}{checkpoint.t_ns}":
+                    raise CheckpointError(f"{where}: a damaged checkpoint (its name does not match the time it holds, "
+                                          f"{checkpoint.t_ns} ns)")
+            except CheckpointError as exc:
+                damaged.append(str(exc))
+                continue
+            checkpoint.source = Path(log)
+            notes = [f"{text}: not used; resumed from the last intact checkpoint before it, {entry.name} (t = "
+                     f"{checkpoint.t_ns / NS_PER_S:.10g} s)" for text in reversed(damaged)]
+            return checkpoint, notes
+        damaged.append(f"{where}: a damaged checkpoint ({entry.damage})")
+    raise CheckpointError(f"{log}: every checkpoint of the log is damaged, none can be resumed from: "
+                          + "; ".join(reversed(damaged)))
+
+
+def _checkpoint_attachments(log: Path) -> list[_Found]:
+    """The checkpoint attachments of an MCAP log in file order, each checked against its CRC-32.
+
+    The records outside chunks are followed by their lengths (chunks are skipped, not decompressed) up to the
+    end of the data section, or up to the last complete record of a log cut short. An attachment counts as a
+    checkpoint by its name or its media type, so that one whose name a flipped bit changed is still reported.
+    """
+    found: list[_Found] = []
     try:
         with open(log, "rb") as stream:
-            try:
-                for record in StreamReader(stream, skip_magic=False).records:
-                    if isinstance(record, Attachment) and record.name.startswith(NAME_PREFIX):
-                        found = record
-            except (McapError, EOFError, ValueError, OSError):
-                pass  # cut short: what was read before is complete
+            size = os.fstat(stream.fileno()).st_size
+            if stream.read(len(MAGIC)) != MAGIC:
+                raise CheckpointError(f"{log}: not an MCAP log (it does not start with the MCAP magic)")
+            offset = len(MAGIC)
+            while True:
+                head = stream.read(_RECORD.size)
+                if len(head) < _RECORD.size:
+                    break  # the end of the file (a log cut short ends here too)
+                opcode, length = _RECORD.unpack(head)
+                if opcode in (_DATA_END, _FOOTER) or length > size - offset - _RECORD.size:
+                    break  # the end of the data section, or a record cut short (a kill) or damaged
+                if opcode != _ATTACHMENT:
+                    stream.seek(length, os.SEEK_CUR)
+                else:
+                    entry = _attachment(stream.read(length), offset)
+                    if entry is not None:
+                        found.append(entry)
+                offset += _RECORD.size + length
     except OSError as exc:
         raise CheckpointError(f"{log}: cannot read the log ({exc.strerror or exc})") from None
-    if found is None:
-        raise CheckpointError(f"{log}: the log has no checkpoint (run with --checkpoint-every SECONDS)")
-    return Checkpoint.from_bytes(found.data, f"{log}: {found.name}")
+    return found
+
+
+def _attachment(body: bytes, offset: int) -> _Found | None:
+    """A checkpoint attachment's record body (MCAP: log_time, create_time, name, media_type, data, crc) checked;
+    None for an attachment that is not a checkpoint."""
+    try:
+        at = 16
+        (name_length,) = struct.unpack_from("<I", body, at)
+        name = body[at + 4:at + 4 + name_length].decode("utf-8", "replace")
+        at += 4 + name_length
+        (media_length,) = struct.unpack_from("<I", body, at)
+        media_type = body[at + 4:at + 4 + media_length].decode("utf-8", "replace")
+        at += 4 + media_length
+        (data_length,) = struct.unpack_from("<Q", body, at)
+        at += 8
+        data = body[at:at + data_length]
+        at += data_length
+        (crc,) = struct.unpack_from("<I", body, at)
+        intact = at + 4 == len(body)
+    except struct.error:
+        name, media_type, data, crc, intact = "", "", b"", 0, False
+    if not (name.startswith(NAME_PREFIX) or media_type == MEDIA_TYPE):
+        return None
+    if not intact:
+        return _Found(name, offset, None, "its record does not parse")
+    if crc == 0:
+        return _Found(name, offset, None, "its CRC-32 is 0, not computed, so it cannot be told intact")
+    actual = zlib.crc32(memoryview(body)[:-4])
+    if actual != crc:
+        return _Found(name, offset, None, f"it fails its CRC-32: {actual:08x} against {crc:08x} stored")
+    return _Found(name, offset, data)

@@ -39,9 +39,9 @@ def _problem_list(problems: Sequence[Problem], what: str) -> str:
 class ScenarioError(SpacecosimError):
     """A scenario has one or more problems; all of them are listed in one message."""
 
-    def __init__(self, problems: Sequence[Problem]):
+    def __init__(self, problems: Sequence[Problem], what: str = "scenario"):
         self.problems = list(problems)
-        super().__init__(_problem_list(self.problems, "scenario"))
+        super().__init__(_problem_list(self.problems, what))
 
 
 class BuildError(SpacecosimError):
@@ -127,6 +127,15 @@ class RecordingError(SpacecosimError):
     """An MCAP log could not be written or read."""
 
 
+class LogWriteError(RecordingError):
+    """The log could not be written during a run (a full disk, a read-only or vanished file system, an I/O
+    error): ``path``, ``errno`` and ``reason`` (the system's words and the errno name)."""
+
+    def __init__(self, path, errno: int | None, reason: str):
+        self.path, self.errno, self.reason = path, errno, reason
+        super().__init__(f"cannot write the log {path}: {reason}")
+
+
 class LogFormatError(RecordingError):
     """A file is not an MCAP log of this project (or not MCAP at all)."""
 
@@ -152,9 +161,10 @@ class RunError(SpacecosimError):
 
 
 class RunFailed(RunError):
-    """An FMU failed during a run: ``error`` is its ``FmuError``."""
+    """A run failed: ``error`` is the ``FmuError`` of the FMU that failed, or the ``LogWriteError`` of a log
+    that could not be written any more."""
 
-    def __init__(self, summary: RunSummary, error: FmuError):
+    def __init__(self, summary: RunSummary, error: FmuError | LogWriteError):
         self.error = error
         super().__init__(summary, str(error))
 

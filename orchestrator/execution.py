@@ -14,6 +14,7 @@ finished (an ``ExitStack``), so the log is always complete and readable.
 from __future__ import annotations
 
 import contextlib
+import os
 import platform
 import signal
 import subprocess
@@ -27,7 +28,7 @@ from pathlib import Path
 from .algorithms import Algorithm, link_slaves, make_algorithm
 from .build import REPO_ROOT
 from .checkpoint import Checkpoint, scenario_digest
-from .errors import CheckpointError, FmuError, RunFailed, RunInterrupted
+from .errors import CheckpointError, FmuError, LogWriteError, RunFailed, RunInterrupted
 from .logformat import format_utc
 from .manipulators import Manipulator, ScheduledEvents, TriggeredEvents
 from .observers import (
@@ -87,7 +88,17 @@ class _StopRequests:
 
     def __init__(self):
         self.requested = False
+        self.failure: LogWriteError | None = None  # the log's write error that stops the run (``fail``)
         self._previous: dict[int, object] = {}
+
+    def fail(self, error: LogWriteError) -> None:
+        """The log cannot be written any more: stop the run after this step, as a failure."""
+        self.failure = self.failure or error
+        self.requested = True
+
+    def stop(self) -> BaseException:
+        """What ends the run once a stop was requested: the log's write error, or the user's interrupt."""
+        return self.failure if self.failure is not None else KeyboardInterrupt()
 
     def _handle(self, signum, frame):  # noqa: ARG002 (signal handler signature)
         if self.requested:
@@ -121,25 +132,41 @@ def _write_run_metadata(recorder: McapRecorder, scenario: Scenario) -> None:
 
 def run_scenario(scenario: Scenario, output_dir: Path | None = None, *, log_path: Path | None = None,
                  record: bool = True, progress: bool = False, make_slave: SlaveFactory | None = None,
-                 checkpoint_every_ns: int | None = None, resume: Checkpoint | None = None) -> RunSummary:
+                 checkpoint_every_ns: int | None = None, resume: Checkpoint | None = None,
+                 overwrite: bool = False) -> RunSummary:
     """Run a validated scenario to its end; return its summary.
 
     ``make_slave(instance)`` creates each FMU instance's slave (default: ``slaves.make_slave``, in a worker
     process or in this one as the scenario says). With
     ``checkpoint_every_ns`` the log gets a checkpoint that often; ``resume`` continues from one
-    (orchestrator/checkpoint.py). Raises ``RunFailed`` when an FMU fails and ``RunInterrupted`` on
-    Ctrl-C/SIGTERM, both with the ``summary``; the MCAP log is finished in every case.
+    (orchestrator/checkpoint.py). ``log_path`` must not exist unless ``overwrite`` (orchestrator/logfile.py),
+    and is never the log ``resume`` was read from. Raises ``RunFailed`` when an FMU fails or the log cannot be
+    written (``LogWriteError``: the run stops at once) and ``RunInterrupted`` on Ctrl-C/SIGTERM, both with the
+    ``summary``; the MCAP log is finished in every case but the one where it cannot be written (it then ends
+    at its last complete chunk).
     """
-    path = Path(log_path) if log_path is not None else (default_log_path(scenario, output_dir) if record else None)
-    run = Execution(scenario, path, checkpoint_every_ns, resume)
+    if log_path is not None:
+        path = Path(log_path)
+        if resume is not None and resume.source is not None and _same_file(path, resume.source):
+            raise CheckpointError(f"{path} is the log the run resumes from: a resumed run writes a new log and "
+                                  "keeps the old one (give another log)")
+    else:
+        path = default_log_path(scenario, output_dir) if record else None
+        overwrite = True  # reserved for this run (created empty)
+    run = Execution(scenario, path, checkpoint_every_ns, resume, overwrite)
     with _StopRequests() as stop_requests, contextlib.ExitStack() as resources:
         try:
-            run.set_up(resources, make_slave, progress, lambda: stop_requests.requested)
+            run.set_up(resources, make_slave, progress, lambda: stop_requests.requested, stop_requests.fail)
             run.end(*run.loop(stop_requests))
+            run.finish_log()
         except FmuError as error:
             run.end_badly(Status.FAILED, str(error), "error", error.fmu)
             raise RunFailed(run.summary, error) from error
+        except LogWriteError as error:
+            raise run.log_failed(error) from None
         except KeyboardInterrupt:
+            if stop_requests.failure is not None:  # the log failed while an FMU's call was being waited for
+                raise run.log_failed(stop_requests.failure) from None
             run.end_badly(Status.INTERRUPTED, f"interrupted by the user at t = {run.t_ns / NS_PER_S:g} s", "warning")
             raise RunInterrupted(run.summary) from None
         except BaseException as exc:
@@ -148,14 +175,22 @@ def run_scenario(scenario: Scenario, output_dir: Path | None = None, *, log_path
     return run.summary
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
+    except (OSError, ValueError, RuntimeError):
+        return False
+
+
 class Execution:
     """The state of one run: its slaves, algorithm, observers and manipulators, and where time is (k, t_k)."""
 
     def __init__(self, scenario: Scenario, log_path: Path | None, checkpoint_every_ns: int | None = None,
-                 resume: Checkpoint | None = None):
+                 resume: Checkpoint | None = None, overwrite: bool = False):
         sim = scenario.simulation
         self.scenario = scenario
         self.log_path = log_path
+        self.overwrite = overwrite
         self.checkpoint_every_ns = checkpoint_every_ns
         self.resume = resume
         self.k, self.t_ns = 0, sim.start_ns
@@ -174,14 +209,17 @@ class Execution:
         self._told = 0  # how many observers have seen the end of the run
 
     def set_up(self, resources: contextlib.ExitStack, slave_factory: SlaveFactory | None, progress: bool,
-               should_stop: Callable[[], bool] = lambda: False) -> None:
-        """Open the log, start the slaves, link them, create observers and manipulators; record t0."""
+               should_stop: Callable[[], bool] = lambda: False,
+               on_log_failure: Callable[[LogWriteError], None] | None = None) -> None:
+        """Open the log, start the slaves, link them, create observers and manipulators; record t0.
+        ``on_log_failure(error)`` is told of the first error writing the log (the run then stops)."""
         scenario, sim = self.scenario, self.scenario.simulation
         recorder = None
         if self.log_path is not None:
             recorder = self.recorder = resources.enter_context(McapRecorder(
                 self.log_path, sim.epoch_ns, compression=scenario.record.compression,
-                chunk_size_bytes=scenario.record.chunk_size_bytes))
+                chunk_size_bytes=scenario.record.chunk_size_bytes, overwrite=self.overwrite,
+                on_failure=on_log_failure))
             _write_run_metadata(recorder, scenario)
             recorder.log(self.t_ns, f"run of {sim.name} started ({sim.algorithm}, step {sim.step_s:g} s)")
         # the summary first: it reads the last outputs, and if that fails the log must say so, not "completed"
@@ -326,7 +364,7 @@ class Execution:
                 if stop_message:
                     return Status.STOPPED, stop_message
                 if stop_requests.requested:
-                    raise KeyboardInterrupt
+                    raise stop_requests.stop()
         finally:
             self.k, self.t_ns = k, t_ns
             if self.stepper is not None:
@@ -385,6 +423,20 @@ class Execution:
             with contextlib.suppress(Exception):
                 observer.simulation_ended(outcome)
         self._count_messages()
+
+    def finish_log(self) -> None:
+        """Finish the log after a run's end (``LogWriteError`` when that cannot be written)."""
+        if self.recorder is not None:
+            self.recorder.close()
+
+    def log_failed(self, error: LogWriteError) -> RunFailed:
+        """End the run as failed because its log cannot be written; the ``RunFailed`` to raise."""
+        where = f"at simulated time t = {self.t_ns / NS_PER_S:g} s"
+        message = (f"{error} {where}; the run was stopped there. The log ends at its last complete chunk "
+                   "(spacecosim replay reads it as cut short).")
+        error.args = (message,)
+        self.end_badly(Status.FAILED, message, "error")
+        return RunFailed(self.summary, error)
 
     def _count_messages(self) -> None:
         if self.recorder is not None:

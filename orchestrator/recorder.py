@@ -46,6 +46,8 @@ from typing import Any
 import foxglove
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
+from .errors import LogWriteError, RecordingError
+from .logfile import LogFile
 from .logformat import (
     EVENTS_MESSAGE_SCHEMA,
     EVENTS_SCHEMA,
@@ -187,18 +189,24 @@ class McapRecorder:
     """Writes one run to an MCAP file; use as a context manager or call ``close`` in a ``finally``."""
 
     def __init__(self, path: Path, epoch_ns: int, *, compression: str = "zstd",
-                 chunk_size_bytes: int = 256 * 1024):
+                 chunk_size_bytes: int = 256 * 1024, overwrite: bool = False,
+                 on_failure: Callable[[LogWriteError], None] | None = None):
+        """Create the log at ``path`` (an existing file only with ``overwrite``; never one another run writes:
+        ``RecordingError``). ``on_failure(error)`` is told of the first write error (orchestrator/logfile.py)."""
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self.epoch_ns = epoch_ns
         kind = {"zstd": MCAPCompression.Zstd, "lz4": MCAPCompression.Lz4, "none": None}[compression]
+        self._file = LogFile.claim(self.path, overwrite=overwrite, on_failure=on_failure)
         self._context = foxglove.Context()  # this run's channels reach this file only
         # disable_seeking: a chunk is written whole once complete, never as a header patched later by a seek,
         # so a file cut short by a killed process ends in complete chunks plus at most one partial record.
         options = MCAPWriteOptions(compression=kind, chunk_size=chunk_size_bytes, compression_threads=0,
                                    profile="", disable_seeking=True)
-        self._writer = foxglove.open_mcap(self.path, allow_overwrite=True, context=self._context,
-                                          writer_options=options)
+        try:
+            self._writer = foxglove.open_mcap(self._file, context=self._context, writer_options=options)
+        except RuntimeError:  # the header could not be written
+            self._file.close()
+            raise self.failure or RecordingError(f"cannot write the log {self.path}") from None
         self._channels: dict[str, _Channel] = {}
         self._foxglove_channels: list[foxglove.Channel] = []
         self._events = self._channel(EVENTS_TOPIC, "json", foxglove.Schema(
@@ -225,9 +233,22 @@ class McapRecorder:
                             {**(metadata or {}), SIGNALS_KEY: signals_metadata(tapped)})
         self._channels[fmu] = _Channel(log, taps)
 
+    @property
+    def failure(self) -> LogWriteError | None:
+        """The first error writing the file, once there was one (then nothing more reaches the file)."""
+        return self._file.failure
+
+    def _written(self, write: Callable[[], None]) -> None:
+        """A write the writer reports failing by raising (metadata, attachments): its ``LogWriteError``."""
+        try:
+            write()
+        except RuntimeError as exc:  # foxglove's FoxgloveError
+            raise self.failure or RecordingError(f"cannot write the log {self.path}: {exc}") from None
+
     def add_metadata(self, name: str, data: Mapping[str, Any]) -> None:
         """A metadata record; values that are not strings are stored as JSON."""
-        self._writer.write_metadata(name, {k: v if isinstance(v, str) else json.dumps(v) for k, v in data.items()})
+        values = {k: v if isinstance(v, str) else json.dumps(v) for k, v in data.items()}
+        self._written(lambda: self._writer.write_metadata(name, values))
 
     def write_run_metadata(self, scenario: Scenario, versions: Mapping[str, str]) -> None:
         """The run's metadata records (``logformat``: run, one per FMU, connections, events) and the scenario
@@ -242,7 +263,8 @@ class McapRecorder:
 
     def add_attachment(self, name: str, data: bytes, media_type: str) -> None:
         now = time.time_ns()
-        self._writer.attach(log_time=now, create_time=now, name=name, media_type=media_type, data=data)
+        self._written(lambda: self._writer.attach(log_time=now, create_time=now, name=name, media_type=media_type,
+                                                  data=data))
 
     # ------------------------------------------------------------------ the stepping loop
     def record(self, fmu: str, sim_time_ns: int) -> None:
@@ -270,11 +292,21 @@ class McapRecorder:
         self._events(json.dumps(payload).encode(), log_time)
 
     def close(self) -> None:
-        """Finish the file (summary, footer); safe to call twice."""
+        """Finish the file (summary, footer) and release it; safe to call twice. ``LogWriteError`` when the
+        file could not be finished, unless the run already knows of the failure (``failure``)."""
         if self.closed:
             return
         self.closed = True
-        self._writer.close()
+        known = self.failure
+        try:
+            self._writer.close()
+        except RuntimeError as exc:
+            if known is None:
+                raise self.failure or RecordingError(f"cannot finish the log {self.path}: {exc}") from None
+        finally:
+            self._file.close()
+        if known is None and self.failure is not None:
+            raise self.failure
 
     def __enter__(self) -> McapRecorder:
         return self

@@ -197,3 +197,28 @@ def pytest_unconfigure(config):
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(_EXIT_STATUS[-1])
+
+
+@pytest.fixture
+def tmpfs(tmp_path):
+    """``tmpfs(size_bytes, read_only=False)``: a fresh tmpfs of that size mounted at a folder of ``tmp_path``
+    (unmounted after the test); the test is skipped, with the reason, where this machine cannot mount one
+    (not root, no CAP_SYS_ADMIN, no tmpfs)."""
+    mounted: list[Path] = []
+
+    def mount(size_bytes: int, read_only: bool = False) -> Path:
+        if shutil.which("mount") is None:
+            pytest.skip("no mount command: cannot make a small file system")
+        point = tmp_path / f"fs{len(mounted)}"
+        point.mkdir()
+        options = f"size={size_bytes}" + (",ro" if read_only else "")
+        done = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(point)], capture_output=True,
+                              text=True)
+        if done.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here ({done.stderr.strip() or done.returncode}): needs root")
+        mounted.append(point)
+        return point
+
+    yield mount
+    for point in reversed(mounted):
+        subprocess.run(["umount", "-l", str(point)], capture_output=True)

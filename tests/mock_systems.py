@@ -67,4 +67,5 @@ def run_mocks(slaves, tmp_path=None, *, connections=RING, **kwargs):
     """``run_scenario`` of mock slaves (a log in ``tmp_path`` when given)."""
     scenario = scenario_of(slaves, connections, **kwargs)
     log = None if tmp_path is None else tmp_path / "mock.mcap"
-    return run_scenario(scenario, log_path=log, record=log is not None, make_slave=lambda i: slaves[i.name])
+    return run_scenario(scenario, log_path=log, record=log is not None, make_slave=lambda i: slaves[i.name],
+                        overwrite=True)  # a test may run several systems into the same file

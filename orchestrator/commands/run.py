@@ -3,17 +3,23 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
-from ..checkpoint import Checkpoint, last_checkpoint, require_serializable, scenario_digest
-from ..errors import CheckpointError, RunFailed, RunInterrupted
+from ..checkpoint import Checkpoint, find_checkpoint, require_serializable, scenario_digest
+from ..errors import CheckpointError, LogWriteError, RunFailed, RunInterrupted, ScenarioError
 from ..execution import run_scenario
+from ..logfile import os_error_text
 from ..outcome import RunSummary
+from ..outputs import run_output_problems
 from ..resolver import BuildingResolver
 from ..scenario import Scenario, load_scenario, parse_override
+
+EXIT_WRITE_ERROR = 74  # sysexits.h EX_IOERR: the log or the summary could not be written during the run
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,14 +31,25 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override a parameter (fmu.parameter=value) or simulation.key=value; repeatable")
 
 
+def add_output_arguments(parser: argparse.ArgumentParser, checked_only: bool = False) -> None:
+    """``-o``, ``--log`` / ``--no-record``, ``--summary-json`` and ``--overwrite`` (``validate`` checks them)."""
+    check = " (checked as `run` would write it)" if checked_only else ""
+    parser.add_argument("-o", "--output-dir", type=Path, default=None,
+                        help=f"folder for the MCAP log (default: logs/){check}")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--log", type=Path, default=None,
+                       help=f"exact path of the MCAP log; an existing file only with --overwrite{check}")
+    where.add_argument("--no-record", action="store_true", help="do not write an MCAP log")
+    parser.add_argument("--summary-json", type=Path, default=None, help=f"write the run summary as JSON{check}")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="let --log replace an existing file (never one another run is writing, nor the log "
+                             "being resumed from), and --summary-json a file that is not a run summary")
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     run = subparsers.add_parser("run", help="run a scenario co-simulation and record it to MCAP")
     add_scenario_arguments(run)
-    run.add_argument("-o", "--output-dir", type=Path, default=None, help="folder for the MCAP log (default: logs/)")
-    where = run.add_mutually_exclusive_group()
-    where.add_argument("--log", type=Path, default=None, help="exact path of the MCAP log")
-    where.add_argument("--no-record", action="store_true", help="do not write an MCAP log")
-    run.add_argument("--summary-json", type=Path, default=None, help="write the run summary as JSON")
+    add_output_arguments(run)
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar, only errors")
     run.add_argument("--checkpoint-every", type=float, default=None, metavar="SECONDS",
                      help="store a checkpoint of every FMU and the master in the log every SECONDS of simulated time")
@@ -40,9 +57,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      help="continue from the last checkpoint in LOG (same scenario and --set) into a new log")
     run.set_defaults(handler=run_command)
 
-    validate = subparsers.add_parser("validate", help="check a scenario without running it")
+    validate = subparsers.add_parser("validate", help="check a scenario (and the output paths given) without "
+                                                      "running it")
     add_scenario_arguments(validate)
-    validate.set_defaults(handler=validate_command)
+    add_output_arguments(validate, checked_only=True)
+    validate.set_defaults(handler=validate_command, resume=None)
 
 
 def load(args: argparse.Namespace) -> Scenario:
@@ -82,32 +101,69 @@ def print_summary(summary: RunSummary, scenario: Scenario, stream=sys.stdout) ->
         print(f"  log: {summary.log_path}", file=stream)
 
 
-def write_summary_json(path: Path | None, summary: RunSummary) -> None:
-    if path is not None:
+def write_summary_json(path: Path | None, summary: RunSummary) -> bool:
+    """Write the summary (atomically: a reader never sees half of it); on stderr, with why, when its path
+    cannot be written. False then."""
+    if path is None:
+        return True
+    text = json.dumps(summary.to_dict(), indent=2, default=str) + "\n"
+    staged = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(summary.to_dict(), indent=2, default=str) + "\n")
+        staged.write_text(text)
+        os.replace(staged, path)
+        return True
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            staged.unlink(missing_ok=True)
+        print(f"spacecosim run: cannot write the summary to {path}: {os_error_text(exc)}; here it is:\n{text}",
+              end="", file=sys.stderr)
+        return False
+
+
+def check_outputs(args: argparse.Namespace, default_log: bool = True) -> Scenario:
+    """The scenario of ``args``, with its output paths checked (orchestrator/outputs.py; the folder of the
+    default log too unless ``default_log`` is false and no ``-o`` is given): one ``ScenarioError`` lists the
+    problems of both."""
+    try:
+        scenario, problems = load(args), []
+    except ScenarioError as exc:
+        scenario, problems = None, exc.problems
+    inputs = list(scenario.sources) if scenario is not None else [args.scenario]
+    record = not args.no_record and (default_log or args.log is not None or args.output_dir is not None)
+    outputs = run_output_problems(log=args.log, output_dir=args.output_dir, record=record,
+                                  summary_json=args.summary_json, overwrite=args.overwrite, resume=args.resume,
+                                  inputs=inputs)
+    if problems or outputs:
+        raise ScenarioError([*problems, *outputs], "scenario" if not outputs else
+                            "scenario and its outputs" if problems else "command's outputs")
+    return scenario
 
 
 def run_command(args: argparse.Namespace) -> int:
-    scenario = load(args)
+    scenario = check_outputs(args)
     every_ns, resume = checkpoint_options(args, scenario)
     try:
         summary = run_scenario(scenario, args.output_dir, log_path=args.log, record=not args.no_record,
-                               progress=not args.quiet, checkpoint_every_ns=every_ns, resume=resume)
+                               progress=not args.quiet, checkpoint_every_ns=every_ns, resume=resume,
+                               overwrite=args.overwrite)
     except RunFailed as exc:
-        write_summary_json(args.summary_json, exc.summary)
+        written = write_summary_json(args.summary_json, exc.summary)
+        if isinstance(exc.error, LogWriteError):
+            print(f"spacecosim run: {scenario.simulation.name} failed. {exc}", file=sys.stderr)
+            return EXIT_WRITE_ERROR
         kept = f" The log is complete and readable: {exc.summary.log_path}" if exc.summary.log_path else ""
         print(f"spacecosim run: {scenario.simulation.name} failed. {exc}{kept}", file=sys.stderr)
-        return 1
+        return 1 if written else EXIT_WRITE_ERROR
     except RunInterrupted as exc:
         write_summary_json(args.summary_json, exc.summary)
         print(f"spacecosim run: {exc}", file=sys.stderr)
         return 130
-    write_summary_json(args.summary_json, summary)
+    written = write_summary_json(args.summary_json, summary)
     print_warnings(summary)
     if not args.quiet:
         print_summary(summary, scenario)
-    return 0
+    return 0 if written else EXIT_WRITE_ERROR
 
 
 def checkpoint_options(args: argparse.Namespace, scenario: Scenario) -> tuple[int | None, Checkpoint | None]:
@@ -119,7 +175,11 @@ def checkpoint_options(args: argparse.Namespace, scenario: Scenario) -> tuple[in
         if args.no_record:
             raise CheckpointError("--checkpoint-every writes into the log: it cannot go with --no-record")
         every_ns = max(1, round(args.checkpoint_every * 1e9))
-    resume = last_checkpoint(args.resume) if args.resume is not None else None
+    resume = None
+    if args.resume is not None:
+        resume, damaged = find_checkpoint(args.resume)
+        for note in damaged:
+            print(f"spacecosim run: note: {note}", file=sys.stderr)
     if every_ns is not None or resume is not None:
         require_serializable(scenario)
     if resume is not None and resume.scenario_digest != scenario_digest(scenario):
@@ -137,7 +197,7 @@ def print_warnings(summary: RunSummary, most: int = 10) -> None:
 
 
 def validate_command(args: argparse.Namespace) -> int:
-    scenario = load(args)
+    scenario = check_outputs(args, default_log=False)
     sim = scenario.simulation
     stop = f"{sim.stop_ns / 1e9:g} s" if sim.stop_ns is not None else "none"
     print(f"{args.scenario}: valid — {len(scenario.fmus)} FMU(s), {len(scenario.connections)} connection(s), "

@@ -81,7 +81,7 @@ def _interrupt_once(signum, frame):  # noqa: ARG001 (signal handler signature)
 
 def run_case(task: CaseTask) -> CaseOutcome:
     """Run one case in this process; returns its outcome (never raises)."""
-    from ..errors import CheckpointError, FmuProcessError, RunError
+    from ..errors import CheckpointError, FmuProcessError, RunError, SpacecosimError
     from ..execution import run_scenario
 
     started = time.perf_counter()
@@ -90,7 +90,8 @@ def run_case(task: CaseTask) -> CaseOutcome:
         if task.log_path:
             Path(task.log_path).parent.mkdir(parents=True, exist_ok=True)
         if task.checkpoint_every_ns is None:
-            summary = run_scenario(task.scenario, log_path=task.log_path, record=task.log_path is not None)
+            summary = run_scenario(task.scenario, log_path=task.log_path, record=task.log_path is not None,
+                                   overwrite=True)  # the sweep's own folder: a case run again replaces its log
         else:
             summary = run_checkpointed(task, resumed)
         outcome = CaseOutcome.of_summary(summary)
@@ -101,7 +102,8 @@ def run_case(task: CaseTask) -> CaseOutcome:
         if isinstance(error, FmuProcessError) and not error.timed_out:
             # the FMU's worker process died: retried, as a case whose own process died
             outcome.status, outcome.exit_code = Status.DIED, error.exit_code
-    except CheckpointError as exc:  # checkpoints cannot be written (the sweep checks this before it starts)
+    except (CheckpointError, SpacecosimError) as exc:  # checkpoints cannot be written (the sweep checks this
+        # before it starts), the log cannot be written (another run writes it)
         outcome = CaseOutcome(Status.FAILED, str(exc), log_path=task.log_path or "")
     except KeyboardInterrupt:
         outcome = CaseOutcome(Status.INTERRUPTED, "interrupted before the run started", log_path=task.log_path or "")
@@ -123,7 +125,7 @@ def run_checkpointed(task: CaseTask, resumed: CaseOutcome):
     or one the FMUs cannot restore) is passed over; with none usable the case restarts into ``<case>.mcap``
     (its resumed logs, which continued the old one, are removed) and ``resumed.note`` says why. Sets
     ``resumed.resumed_from_s``/``resumed_from_log`` when it resumed; returns the run's summary."""
-    from ..checkpoint import last_checkpoint, scenario_digest
+    from ..checkpoint import find_checkpoint, scenario_digest
     from ..errors import CheckpointError
     from ..execution import run_scenario
     from ..scenario import NS_PER_S
@@ -135,7 +137,7 @@ def run_checkpointed(task: CaseTask, resumed: CaseOutcome):
     digest = scenario_digest(task.scenario) if chain else ""
     for _, path in reversed(chain):
         try:
-            checkpoint = last_checkpoint(path)
+            checkpoint, damaged = find_checkpoint(path)
             if checkpoint.scenario_digest != digest:
                 raise CheckpointError(f"{path}: its checkpoint is of another scenario (file, --set or FMUs differ)")
         except CheckpointError as exc:
@@ -143,19 +145,20 @@ def run_checkpointed(task: CaseTask, resumed: CaseOutcome):
             continue
         target = resumed_log(log, chain[-1][0] + 1)
         resumed.resumed_from_s, resumed.resumed_from_log = checkpoint.t_ns / NS_PER_S, str(path)
+        resumed.note = "; ".join([*notes, *damaged])  # what was passed over to get here
         try:
             return run_scenario(task.scenario, log_path=target, checkpoint_every_ns=task.checkpoint_every_ns,
-                                resume=checkpoint)
+                                resume=checkpoint, overwrite=True)
         except CheckpointError as exc:  # the FMUs could not take the state back: nothing ran
-            notes.append(f"{path}: {exc}")
-            resumed.resumed_from_s, resumed.resumed_from_log = None, ""
+            notes.extend([*damaged, f"{path}: {exc}"])
+            resumed.resumed_from_s, resumed.resumed_from_log, resumed.note = None, "", ""
             target.unlink(missing_ok=True)
     if notes:
         resumed.note = f"restarted from the start: {'; '.join(notes)}"
     for n, path in chain:
         if n > 0:
             path.unlink(missing_ok=True)
-    return run_scenario(task.scenario, log_path=log, checkpoint_every_ns=task.checkpoint_every_ns)
+    return run_scenario(task.scenario, log_path=log, checkpoint_every_ns=task.checkpoint_every_ns, overwrite=True)
 
 
 def case_process_main(conn: Connection, task: CaseTask) -> None:

@@ -79,8 +79,8 @@ def test_observers_and_manipulators_are_called_at_their_points(monkeypatch):
 
     original = execution.Execution.set_up
 
-    def set_up(self, resources, make_slave, progress, should_stop):
-        original(self, resources, make_slave, progress, should_stop)
+    def set_up(self, *args):
+        original(self, *args)
         self.observers.append(Counting())
         self.observers[-1].simulation_initialized(self.k, self.t_ns)
 
