@@ -13,7 +13,8 @@ import pytest
 from helpers import read_log_messages
 from mock_systems import RING, ring, scenario_of
 
-from orchestrator.checkpoint import NAME_PREFIX, Checkpoint, last_checkpoint
+from orchestrator.checkpoint import NAME_PREFIX, Checkpoint, find_checkpoint, last_checkpoint
+from orchestrator.cli import main
 from orchestrator.errors import CheckpointError, RunInterrupted
 from orchestrator.execution import run_scenario
 from orchestrator.scenario import Event, SignalRef
@@ -107,3 +108,90 @@ def test_checkpoints_need_a_log_and_fmus_that_serialize_their_state(oscillator, 
     assert "--checkpoint-every writes into the log" in done.stderr
     done = run_cli("run", path, "-q", "--checkpoint-every", "0.5")
     assert done.returncode != 0 and "these cannot: a (" in done.stderr and "Traceback" not in done.stderr
+
+
+def _attachment_data_spans(data: bytes) -> list[tuple[str, int, int]]:
+    """(name, start, end) of the data of every attachment of an MCAP file, by its record layout (MCAP spec:
+    opcode, length, log_time, create_time, name, media_type, data, crc), found independently of the reader."""
+    import struct
+
+    spans, offset = [], 8
+    while offset + 9 <= len(data):
+        opcode, length = struct.unpack_from("<BQ", data, offset)
+        if opcode == 0x09:
+            at = offset + 9 + 16
+            (n,) = struct.unpack_from("<I", data, at)
+            name = data[at + 4:at + 4 + n].decode()
+            at += 4 + n
+            (m,) = struct.unpack_from("<I", data, at)
+            at += 4 + m
+            (size,) = struct.unpack_from("<Q", data, at)
+            spans.append((name, at + 8, at + 8 + size))
+        if opcode in (0x0F, 0x02):
+            break
+        offset += 9 + length
+    return spans
+
+
+def _flip_a_port_value(data: bytearray, start: int, end: int) -> None:
+    """Flip the lowest bit of a digit of the first port value of the checkpoint at data[start:end]: '3' ↔ '2',
+    still valid JSON, a different number (the silent wrong result of issue 21, row 2)."""
+    at = data.index(b'"ports": [[', start, end) + len(b'"ports": [[')
+    while not chr(data[at]).isdigit() or data[at] in b"01":
+        at += 1
+    data[at] ^= 1
+
+
+def test_a_flipped_bit_in_the_last_checkpoint_falls_back_to_the_one_before_with_a_note(oscillator, tmp_path,
+                                                                                         capsys):
+    """Issue 21, row 2: one flipped bit in a checkpoint's port value was resumed from silently ("completed",
+    exit 0, wrong outputs): the attachment's CRC was not checked. The reference is the same scenario run
+    without interruption; the resumed run must equal it bit for bit."""
+    path = oscillator(stop=2.0, step=0.05)
+    inline = ["--set", 'simulation.isolation="none"', "-q"]
+    assert main(["run", str(path), "--no-record", "--summary-json", str(tmp_path / "whole.json"), *inline]) == 0
+    log = tmp_path / "first.mcap"
+    assert main(["run", str(path), "--log", str(log), "--checkpoint-every", "0.5", *inline]) == 0
+    data = bytearray(log.read_bytes())
+    spans = [span for span in _attachment_data_spans(bytes(data)) if span[0].startswith(NAME_PREFIX)]
+    assert [name for name, _, _ in spans] == [f"{NAME_PREFIX}{k * NS // 2}" for k in (1, 2, 3, 4)]
+    _flip_a_port_value(data, *spans[-1][1:])
+    log.write_bytes(bytes(data))
+
+    checkpoint, notes = find_checkpoint(log)
+    assert checkpoint.t_ns == round(1.5 * NS)  # the one before the damaged one
+    assert len(notes) == 1 and f"{NAME_PREFIX}{2 * NS}" in notes[0] and "fails its CRC-32" in notes[0]
+    capsys.readouterr()
+    assert main(["run", str(path), "--resume", str(log), "--log", str(tmp_path / "second.mcap"),
+                 "--summary-json", str(tmp_path / "resumed.json"), *inline]) == 0
+    err = capsys.readouterr().err
+    assert "note: " in err and "fails its CRC-32" in err and "resumed from the last intact checkpoint" in err
+    whole, resumed = (json.loads((tmp_path / name).read_text()) for name in ("whole.json", "resumed.json"))
+    assert resumed["outputs"] == whole["outputs"] and resumed["statistics"]["steps"] == whole["statistics"]["steps"]
+
+
+def test_a_log_whose_every_checkpoint_is_damaged_is_refused(tmp_path):
+    slaves = {**ring(), "c": quiet()}
+    log = tmp_path / "all.mcap"
+    run_scenario(the_scenario(slaves), log_path=log, make_slave=lambda i: slaves[i.name],
+                 checkpoint_every_ns=round(0.5 * NS))
+    data = bytearray(log.read_bytes())
+    for _, start, end in _attachment_data_spans(bytes(data)):
+        if b'"ports"' in data[start:end]:
+            _flip_a_port_value(data, start, end)
+    log.write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match="every checkpoint of the log is damaged") as caught:
+        last_checkpoint(log)
+    assert str(caught.value).count("fails its CRC-32") == 4  # at 0.5, 1.0, 1.5 and 2.0 s
+
+
+def test_a_checkpoint_cut_short_by_a_kill_is_passed_over_for_the_last_complete_one(tmp_path):
+    slaves = {**ring(), "c": quiet()}
+    log = tmp_path / "cut.mcap"
+    run_scenario(the_scenario(slaves), log_path=log, make_slave=lambda i: slaves[i.name],
+                 checkpoint_every_ns=round(0.5 * NS))
+    data = log.read_bytes()
+    last = _attachment_data_spans(data)[-1]
+    (tmp_path / "killed.mcap").write_bytes(data[:last[1] + 10])  # the file ends inside the last checkpoint
+    checkpoint, notes = find_checkpoint(tmp_path / "killed.mcap")
+    assert checkpoint.t_ns == round(1.5 * NS) and notes == []
