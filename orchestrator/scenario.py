@@ -35,6 +35,8 @@ from typing import Any
 
 from fmpy import read_model_description
 
+from .archives import ArchiveError
+from .archives import verify as verify_archive
 from .compose import APPENDED_ARRAYS, COMMAND_LINE, Composed, apply_overrides, compose, parse_override
 from .errors import BuildError, Problem, ScenarioError, SpacecosimError
 from .logformat import fmu_topic, reserved_topics
@@ -287,6 +289,7 @@ def read_fmu_model(path: Path) -> FmuModel:
     FMI 3.0 variables the master cannot exchange (arrays, Binary, Clock) are left out of ``variables`` and
     named in ``unsupported``, so that a scenario using one is told why.
     """
+    verify_archive(path)  # every member's name, method, size and CRC (orchestrator/archives.py)
     description = read_model_description(str(path), validate=False)
     if description.coSimulation is None:
         raise ValueError("not a co-simulation FMU")
@@ -730,6 +733,8 @@ class _Checker:
             return None
         try:
             return read_fmu_model(path)
+        except ArchiveError as exc:
+            self.problem(key, f"the FMU {show(reference)} cannot be used: {'; '.join(exc.problems)}")
         except Exception as exc:  # a broken file: report, do not crash the validation
             self.problem(key, f"cannot read {show(reference)} as an FMI 2.0 or 3.0 co-simulation FMU: {exc}")
         return None

@@ -33,6 +33,7 @@ import math
 import posixpath
 import re
 import shutil
+import struct
 import tempfile
 import zipfile
 from collections.abc import Mapping
@@ -42,6 +43,7 @@ from typing import Any
 from urllib.parse import unquote, urlparse
 from xml.etree import ElementTree
 
+from .archives import ArchiveError, archive_problems, copy_member, read_member
 from .errors import Problem, ScenarioError, SspImportError
 from .resolver import Resolver
 from .scenario import NS_PER_S, FmuModel, Scenario, Value, Variable, load_scenario, read_fmu_model
@@ -153,7 +155,7 @@ class _Reader:
         self.notes: list[str] = []
         self.units: dict[str, tuple[float, float, dict[str, int]]] = {}
         self.components: dict[str, _Component] = {}  # by SSD name
-        self.extracted: dict[str, Path] = {}  # package entry → extracted file
+        self.extracted: dict[str, Path | None] = {}  # package entry → extracted file (None: it could not be)
         self.base_step_ns: int | None = None
 
     def problem(self, where: str, message: str, file: str = SSD_NAME) -> None:
@@ -161,15 +163,18 @@ class _Reader:
 
     def xml(self, name: str, where: str) -> ElementTree.Element | None:
         try:
-            return ElementTree.fromstring(self.archive.read(name))
+            return ElementTree.fromstring(read_member(self.archive, name))
         except KeyError:
             self.problem(where, f"the package has no file {name!r}")
+        except ValueError as exc:  # the member is damaged or unsafe (orchestrator/archives.py)
+            self.problem(where, str(exc), name)
         except ElementTree.ParseError as exc:
             self.problem(where, f"{name} is not well-formed XML: {exc}")
         return None
 
-    def extract(self, entry: str) -> Path:
-        """Extract one FMU of the package into the FMU folder (once per entry, file names kept unique)."""
+    def extract(self, entry: str, where: str) -> Path | None:
+        """Extract one FMU of the package into the FMU folder (once per entry, file names kept unique), its
+        member checked as it is copied (orchestrator/archives.py); None, with a problem, when it cannot be."""
         if entry not in self.extracted:
             stem, n = posixpath.splitext(posixpath.basename(entry))[0], 1
             target = self.fmu_dir / f"{stem}.fmu"
@@ -177,10 +182,24 @@ class _Reader:
                 n += 1
                 target = self.fmu_dir / f"{stem}-{n}.fmu"
             self.fmu_dir.mkdir(parents=True, exist_ok=True)
-            with self.archive.open(entry) as source, open(target, "wb") as sink:
-                shutil.copyfileobj(source, sink)
-            self.extracted[entry] = target
+            self.extracted[entry] = target  # (removed with the others if the import fails)
+            try:
+                with open(target, "wb") as sink:
+                    copy_member(self.archive, self.archive.getinfo(entry), sink)
+            except ValueError as exc:
+                target.unlink(missing_ok=True)
+                self.problem(where, str(exc), entry)
+                self.extracted[entry] = None
         return self.extracted[entry]
+
+    def remove_extracted(self, created: bool) -> None:
+        """Remove the files this import extracted (and the FMU folder, when it made it)."""
+        for path in self.extracted.values():
+            if path is not None:
+                with contextlib.suppress(OSError):
+                    path.unlink(missing_ok=True)
+        if created:
+            shutil.rmtree(self.fmu_dir, ignore_errors=True)
 
     def unsupported_children(self, element: ElementTree.Element, known: set[str], where: str) -> None:
         """A problem for every child element this reader does not know (never dropped silently)."""
@@ -480,9 +499,14 @@ class _Component:
         if entry is None or entry not in reader.archive.namelist():
             reader.problem(where, f"source {source!r} is not a file of the package (the FMU must be inside it)")
             return None
-        path = reader.extract(entry)
+        path = reader.extract(entry, where)
+        if path is None:
+            return None
         try:
             model = read_fmu_model(path)
+        except ArchiveError as exc:
+            reader.problem(where, f"the FMU {source} cannot be used: {'; '.join(exc.problems)}", entry)
+            return None
         except Exception as exc:  # a broken FMU: report it, do not crash
             reader.problem(where, f"cannot read {source} as an FMI 2.0 co-simulation FMU: {exc}")
             return None
@@ -620,15 +644,24 @@ def import_ssp(package: str | Path, fmu_dir: str | Path) -> SspImport:
     package, fmu_dir = Path(package), Path(fmu_dir)
     try:
         archive = zipfile.ZipFile(package)
-    except (OSError, zipfile.BadZipFile) as exc:
+    except (OSError, zipfile.BadZipFile, ValueError, NotImplementedError, EOFError, struct.error) as exc:
         raise SspImportError([Problem(str(package), "(file)", f"not a readable SSP package (zip): {exc}")]) from None
     with archive:
+        unsafe = archive_problems(archive)  # names, methods, encryption, declared sizes: before anything is read
+        if unsafe:
+            raise SspImportError([Problem(str(package), "(file)", text) for text in unsafe])
         reader = _Reader(package, archive, fmu_dir)
+        created = not fmu_dir.exists()
         try:
             document = reader.read()
         except OSError as exc:  # the FMU folder cannot be written
+            reader.remove_extracted(created)
             raise SspImportError([Problem(str(package), "(FMUs)", f"cannot extract into {fmu_dir}: {exc}")]) from None
+        except BaseException:
+            reader.remove_extracted(created)
+            raise
     if reader.problems:
+        reader.remove_extracted(created)
         raise SspImportError(reader.problems)
     return SspImport(package, document, {c.instance: c.path for c in reader.components.values()}, reader.notes)
 

@@ -20,7 +20,6 @@ from collections.abc import Mapping, Sequence
 from functools import partial
 from pathlib import Path
 
-from fmpy import extract
 from fmpy.fmi1 import calloc, free
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -35,6 +34,8 @@ from fmpy.fmi2 import (
 from fmpy.logging import addLoggerProxy
 
 from .. import internals
+from ..archives import ArchiveError
+from ..archives import extract as extract_archive
 from ..errors import FmuError
 from ..scenario import FmuInstance, Value, Variable
 from .base import FMI2_C_TYPES, KINDS, Port, Slave, ports_by_kind
@@ -148,7 +149,7 @@ class FmuSlave(FmiPorts, FmiStatusMapping, Slave):
         self.can_serialize_state = instance.model.can_get_and_set_state and instance.model.can_serialize_state
         self.log: deque[str] = deque(maxlen=LOG_TAIL_LINES) if log is None else log
         self.time_s = 0.0
-        self._unzip_dir = Path(extract(str(instance.model.path), unzipdir=_fresh_dir(unzip_root, self.name)))
+        self._unzip_dir = unpack(instance, unzip_root, "fmi2Instantiate")
         self._fmu: FMU2Slave | None = None
         self._callbacks = _shared_callbacks()
         _LOG_SINKS[self.name] = self.log
@@ -290,8 +291,18 @@ class _SavedState:
         self.fmu, self.time_s, self.phase = fmu, time_s, phase
 
 
-def _fresh_dir(root: Path | None, name: str) -> str | None:
-    if root is None:
-        return None
-    root.mkdir(parents=True, exist_ok=True)
-    return tempfile.mkdtemp(prefix=f"{name}-", dir=root)
+def unpack(instance: FmuInstance, root: Path | None, call: str) -> Path:
+    """The FMU's files, extracted into a fresh folder under ``root`` (the system's temporary folder when None),
+    every member checked (orchestrator/archives.py); a damaged or unsafe archive, or a folder that cannot be
+    written, is an ``FmuError`` of ``call`` naming the FMU (nothing extracted is left)."""
+    folder = None
+    try:
+        if root is not None:
+            root.mkdir(parents=True, exist_ok=True)
+        folder = Path(tempfile.mkdtemp(prefix=f"{instance.name}-", dir=root))
+        return extract_archive(instance.model.path, folder)
+    except (ArchiveError, OSError) as exc:
+        if folder is not None:
+            shutil.rmtree(folder, ignore_errors=True)
+        text = str(exc) if isinstance(exc, ArchiveError) else f"cannot extract its files: {exc.strerror or exc}"
+        raise FmuError(instance.name, call, 0.0, "Error", [f"[spacecosim] {text}"]) from None

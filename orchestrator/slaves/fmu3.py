@@ -25,13 +25,12 @@ from collections.abc import Mapping
 from functools import partial
 from pathlib import Path
 
-from fmpy import extract
 from fmpy.fmi3 import FMU3Slave, fmi3FMUState
 
 from .. import internals
 from ..scenario import FmuInstance, Value, Variable
 from .base import FMI3_C_TYPES, Port, Slave
-from .fmu import LOG_TAIL_LINES, STATUS, FmiPorts, FmiStatusMapping, _address_call, _fresh_dir, _SavedState
+from .fmu import LOG_TAIL_LINES, STATUS, FmiPorts, FmiStatusMapping, _address_call, _SavedState, unpack
 
 # fmi3Status fmi3Get<T>/fmi3Set<T>(fmi3Instance, const fmi3ValueReference[], size_t nValueReferences,
 #                                  <T> values[], size_t nValues)
@@ -61,7 +60,7 @@ class Fmu3Slave(FmiPorts, FmiStatusMapping, Slave):
         self.can_serialize_state = instance.model.can_get_and_set_state and instance.model.can_serialize_state
         self.log: deque[str] = log if log is not None else deque(maxlen=LOG_TAIL_LINES)
         self.time_s = 0.0
-        self._unzip_dir = Path(extract(str(instance.model.path), unzipdir=_fresh_dir(unzip_root, self.name)))
+        self._unzip_dir = unpack(instance, unzip_root, "fmi3InstantiateCoSimulation")
         self._fmu: FMU3Slave | None = None
         # fmi3DoStep's outputs, written by the FMU at every step
         self._event_needed, self._terminate, self._early = ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool()

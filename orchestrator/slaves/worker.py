@@ -44,6 +44,7 @@ class _Worker:
         self.command_fd, self.reply_fd = command_fd, reply_fd
         self.memory = transport.SharedMemory(shm_fd)
         self.slave = None
+        self.name = "?"  # the FMU instance's, once the master has named it
         self.ports: list = []  # by index, as the master numbered them
         self.every_step: list = []  # the ports the master reads after every step
         self.every_step_strings: list = []
@@ -100,7 +101,7 @@ class _Worker:
             except FmuError as exc:
                 self.reply(t.frame(t.FAILED, (exc.fmu, exc.call, exc.time_s, exc.status, exc.log_tail)))
             except Exception as exc:  # noqa: BLE001 - reported to the master as this FMU's error
-                name = self.slave.name if self.slave is not None else "?"
+                name = self.slave.name if self.slave is not None else self.name
                 time_s = self.slave.time_s if self.slave is not None else 0.0
                 log = list(self.slave.log) if self.slave is not None else []
                 calls = self.calls
@@ -162,6 +163,7 @@ class _Worker:
         if instance.model.is_fmi3:
             self.calls = self.t.FMI3_CALL_NAMES
         log = self.t.SharedLog(self.memory, LOG_TAIL_LINES)
+        self.name = instance.name  # for an error before the slave exists
         self.slave = fmu_slave_class(instance.model)(instance, Path(unzip_root), log=log)
         self.slave.instantiate()
         return self.t.python_identity()
