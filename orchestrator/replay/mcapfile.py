@@ -11,7 +11,8 @@ statistics, indexes). spacecosim's writer fills in all three. ``read_contents`` 
   record by record, every chunk decompressed and checked against its own CRC; a chunk that fails is left out
   and named in ``Contents.damage`` with the channels and message counts its message index records give (or
   the summary's statistics, when the summary itself passed its CRC), so the rest of the log still reads.
-  Only a chunk's own CRC vouches for it then, so a chunk whose CRC is 0 is left out too, and so is a Message,
+  Only a chunk's own CRC vouches for it then, so a chunk whose CRC is 0 is left out too, an attachment that
+  fails its own CRC (or has none), and a Message,
   Schema or Channel record between chunks (spacecosim writes none there: it is a record whose opcode a flipped
   bit changed, such as a MessageIndex read as a Message of a real channel at a real time);
 * **cut short** (no footer: a process killed before it closed the file): read record by record up to the
@@ -113,6 +114,15 @@ def split_records(data: bytes) -> list[Any]:
         records.append(parse_record(data[offset:end]))
         offset = end
     return records
+
+
+def attachment_crc_holds(body: bytes) -> bool:
+    """An Attachment record's body (after opcode and length) matches the CRC-32 it ends with, which covers
+    every field before it (MCAP spec; 0 means not computed, which spacecosim's writer never leaves)."""
+    if len(body) < 4:
+        return False
+    stored = int.from_bytes(body[-4:], "little")
+    return stored != 0 and zlib.crc32(memoryview(body)[:-4]) == stored
 
 
 def _crc(stream: BinaryIO, start: int, end: int) -> int:
@@ -376,6 +386,9 @@ def _scan(stream: BinaryIO, size: int, contents: Contents, tail: _Tail | None) -
             problem = _take_chunk(record, at, RECORD_HEADER.size + length, contents, require_crc=not verified)
             if problem is not None:
                 loss.open(problem)
+        elif isinstance(record, Attachment) and not verified and not attachment_crc_holds(body):
+            contents.damage.append(f"the Attachment record at byte {at} ({record.name!r}) fails its CRC-32: "
+                                   "damaged; left out")
         elif isinstance(record, Message | Schema | Channel) and not verified:
             contents.damage.append(f"the {record_name(opcode)} at byte {at} lies between chunks, where spacecosim's "
                                    "writer puts none, and no CRC vouches for it: a damaged record (a flipped "

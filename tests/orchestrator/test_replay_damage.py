@@ -247,3 +247,19 @@ def test_a_chunk_whose_crc_is_zero_reads_when_the_data_section_crc_vouches_for_i
                        for d in log.damage), log.damage
             read = messages(log)
             assert read < written
+
+
+def test_an_attachment_that_fails_its_crc_is_damage_and_left_out(logs, tmp_path):
+    """Every attachment read is checked against its own CRC-32 once the data section's CRC no longer vouches
+    for it (issue 21): a flipped bit in the scenario file attached to the log is named, and that attachment
+    is not offered as the scenario that ran."""
+    data, written = logs["zstd"]
+    attachments = [(offset, length) for offset, opcode, length in records(data) if opcode == 0x09]
+    assert attachments  # the scenario file (fuzz.toml)
+    offset, length = attachments[0]
+    path = tmp_path / "attachment.mcap"
+    path.write_bytes(flipped(data, offset + 9 + length - 20))  # inside the attached file's text
+    with open_log(path) as log:
+        assert log.status == "damaged" and log.attachments == []
+        assert any(f"the Attachment record at byte {offset} ('fuzz.toml') fails its CRC-32" in d for d in log.damage)
+        assert messages(log) == written  # the chunks are intact
