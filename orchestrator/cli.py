@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from importlib import metadata
 
@@ -69,8 +71,17 @@ def _command_of(argv: Sequence[str]) -> str | None:
     return next((arg for arg in argv if not arg.startswith("-")), None)
 
 
+def take_interrupts() -> None:
+    """A shell starts a background job (``spacecosim sweep … &`` in a script) with SIGINT ignored, and Python
+    then installs no handler of its own: give SIGINT its default meaning back (KeyboardInterrupt; ``run``
+    installs its own), so that every command stops on SIGINT wherever it was started."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one sub-command; its exit code."""
+    take_interrupts()
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = make_parser(_command_of(argv))
     args = parser.parse_args(argv)

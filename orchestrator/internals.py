@@ -15,6 +15,11 @@ loudly when the pinned fmpy or Python versions stop providing what is used here.
    (freeing it would crash a later garbage collection), and its C++ static objects, destroyed after the
    interpreter is finalized, can corrupt the heap at exit ("corrupted double-linked list") after all work is
    done. Such a process flushes its output and ends with ``os._exit``.
+4. **The fork server's liveness pipe** (``multiprocessing.forkserver._forkserver._forkserver_alive_fd``): the
+   fork server ends when the write end of this pipe, held by the process that started it, reaches end of file
+   — but every child it forks inherits a copy (so that a child could use the same server), and a sweep's case
+   that hangs then keeps the server, and itself, alive after the sweep process was killed (issue 21). A case
+   process never starts cases of its own: it closes its copy at once (``forget_fork_server``).
 """
 
 from __future__ import annotations
@@ -91,3 +96,20 @@ def end_process(code: int) -> None:
         sys.stderr.flush()
         os._exit(code)
     sys.exit(code)
+
+
+# ----------------------------------------------------------------------------------------------- 4. forkserver
+
+
+def forget_fork_server() -> None:
+    """In a child of a multiprocessing fork server: close the inherited write end of the server's liveness
+    pipe, so that the server ends (and its children get their parent-death signal) when the process that
+    started it ends, however it ends."""
+    import multiprocessing.forkserver as forkserver
+
+    server = forkserver._forkserver
+    fd = getattr(server, "_forkserver_alive_fd", None)
+    if fd is not None:
+        server._forkserver_alive_fd = None
+        with contextlib.suppress(OSError):
+            os.close(fd)

@@ -16,15 +16,17 @@ thread per worker slot) and inside a Dask task, so that a Dask worker never load
 
 A case process has a process group of its own, so that a terminal's Ctrl-C (sent to the whole foreground
 group) reaches only the sweep, which interrupts each case once; and it is sent SIGTERM when its parent (the
-fork server) ends, which it does when the sweep process ends, however it ends.
+fork server) ends, which it does when the sweep process ends, however it ends (``case_process_main``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import multiprocessing.spawn
 import os
 import signal
+import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -162,16 +164,47 @@ def run_checkpointed(task: CaseTask, resumed: CaseOutcome):
 
 
 def case_process_main(conn: Connection, task: CaseTask) -> None:
-    """Entry point of a case process: run the case, send the result, exit."""
+    """Entry point of a case process: run the case, send the result, exit.
+
+    It ends with the sweep, however the sweep ends: it lets go of the fork server (which then ends with the
+    sweep process: ``internals.forget_fork_server``) and gets SIGTERM when the server ends, which interrupts
+    its run (the log is finished, a hanging isolated FMU's worker killed); a case whose FMUs run in its own
+    process, where a hanging FMU never lets the run see the interrupt, is killed ``TIMEOUT_GRACE_S`` later
+    by a watchdog thread."""
     os.setpgid(0, 0)
-    die_with_parent(signal.SIGTERM)
+    parent = os.getppid()
+    internals.forget_fork_server()
+    die_with_parent(signal.SIGTERM, parent)
     signal.signal(signal.SIGINT, _interrupt_once)
     signal.signal(signal.SIGTERM, _interrupt_once)
+    if _hosts_fmus(task.scenario):
+        _kill_after_parent(parent, TIMEOUT_GRACE_S)
     try:
         result = run_case(task)
-        conn.send(result)
+        with contextlib.suppress(OSError):  # the sweep has gone: nobody to tell
+            conn.send(result)
     finally:
         conn.close()
+
+
+def _hosts_fmus(scenario: Scenario) -> bool:
+    """True when some FMU of the scenario runs in the case's own process (``isolation = "none"``)."""
+    from ..scenario import effective_isolation
+
+    return any(effective_isolation(i, scenario.simulation.isolation) == "none" for i in scenario.fmus.values())
+
+
+def _kill_after_parent(parent: int, grace_s: float) -> None:
+    """A daemon thread that kills this process ``grace_s`` after its parent ended (the SIGTERM that came
+    then asked the run to finish its log). Only for cases that host FMUs themselves: a second thread makes
+    the execution start its isolated FMUs' workers as fresh interpreters instead of forks."""
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(POLL_S)
+        time.sleep(grace_s)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="end-with-the-sweep", daemon=True).start()
 
 
 # ----------------------------------------------------------------------------------------------- in the parent

@@ -9,6 +9,7 @@ from __future__ import annotations
 import ctypes
 import multiprocessing
 import multiprocessing.spawn
+import textwrap
 import tomllib
 from importlib import metadata
 
@@ -89,3 +90,39 @@ def test_a_process_ends_with_its_code_and_its_output_flushed(loaded):
         print("never")
     """)
     assert (done.returncode, done.stdout, done.stderr) == (3, "written before the end", "and to stderr")
+
+
+def test_a_fork_server_child_holds_the_servers_liveness_pipe_and_forget_closes_it(tmp_path):
+    """multiprocessing's fork server ends at end of file on its liveness pipe, whose write end each child it
+    forks inherits (``_forkserver._forkserver_alive_fd``): the fence of ``forget_fork_server``."""
+    (tmp_path / "forked_probe.py").write_text(textwrap.dedent("""
+        import os
+
+        def child(conn):
+            import multiprocessing.forkserver as forkserver
+            from orchestrator import internals
+            fd = forkserver._forkserver._forkserver_alive_fd
+            held = fd is not None and os.fstat(fd) is not None
+            internals.forget_fork_server()
+            try:
+                os.fstat(fd)
+                closed = False
+            except OSError:
+                closed = True
+            conn.send((held, closed, forkserver._forkserver._forkserver_alive_fd))
+    """))
+    done = run_python(f"""
+        import multiprocessing, sys
+        sys.path.insert(0, {str(tmp_path)!r})
+        import forked_probe
+
+        ctx = multiprocessing.get_context("forkserver")
+        receiver, sender = ctx.Pipe(duplex=False)
+        process = ctx.Process(target=forked_probe.child, args=(sender,))
+        process.start()
+        sender.close()
+        print(receiver.recv())
+        process.join()
+    """, timeout_s=120, env={"PYTHONPATH": f"{tmp_path}:{REPO_ROOT}"})
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "(True, True, None)"
