@@ -15,6 +15,7 @@ A runner starts tasks and reports their outcomes:
 from __future__ import annotations
 
 import concurrent.futures
+import fcntl
 import os
 import threading
 import time
@@ -34,6 +35,7 @@ from .results import CaseResult, ResultStore, case_hash, write_table
 from .spec import SweepSpec
 
 MAX_ATTEMPTS = 2  # a case whose worker process died is retried once
+LOCK_FILE = ".spacecosim-sweep.lock"  # in the output folder, held while a sweep runs
 WAIT_S = 0.5
 
 
@@ -235,6 +237,42 @@ def run_sweep(plan: SweepPlan, runner: Runner, *, force: bool = False, progress:
     started = time.perf_counter()
     if checkpoint_every_ns is not None and not plan.record:
         raise CheckpointError("--checkpoint-every writes into the cases' logs: it cannot go with --no-record")
+    try:
+        folder_lock = lock_output_folder(plan.output_dir)  # one sweep at a time in a folder: records and logs
+    except SweepError:
+        runner.close()
+        raise
+    try:
+        return _run_sweep(plan, runner, force, progress, case_timeout_s, checkpoint_every_ns, started)
+    finally:
+        os.close(folder_lock)
+
+
+def lock_output_folder(folder: Path) -> int:
+    """Create the output folder and take its lock (``.spacecosim-sweep.lock``, an exclusive ``flock`` held
+    while the sweep runs, released by the kernel however it ends); the lock's descriptor. ``SweepError``
+    naming the sweep that holds it, or why the folder cannot be written."""
+    from ..logfile import os_error_text, writer_of
+
+    path = Path(folder) / LOCK_FILE
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o666)
+    except OSError as exc:
+        raise SweepError(f"cannot write into the output folder {folder}: {os_error_text(exc)}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise SweepError(f"{folder} is the output folder of another sweep running now ({writer_of(path)}); give "
+                         "this one another folder (-o), or wait for it") from None
+    except OSError:  # a file system without locks
+        pass
+    return fd
+
+
+def _run_sweep(plan: SweepPlan, runner: Runner, force: bool, progress: bool, case_timeout_s: float | None,
+               checkpoint_every_ns: int | None, started: float) -> SweepReport:
     store = ResultStore(plan.output_dir)
     finished = {} if force else store.finished()
     report = SweepReport(plan.spec.name, [], plan.results_path, runner=runner.name)
@@ -255,7 +293,6 @@ def run_sweep(plan: SweepPlan, runner: Runner, *, force: bool = False, progress:
                                            checkpoint_every_ns=checkpoint_every_ns,
                                            resume=checkpoint_every_ns is not None and not force)))
         report.results.append(result)
-    plan.output_dir.mkdir(parents=True, exist_ok=True)
 
     meter = SweepProgress(plan.spec.name, len(queue), enabled=progress)
     inflight: dict[Any, tuple[CaseResult, CaseTask]] = {}

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ..checkpoint import require_serializable
 from ..errors import CheckpointError, Problem
+from ..outputs import sweep_output_problems
 from ..resolver import BuildingResolver, MappedResolver, Resolver
 from ..scenario import COMMAND_LINE, Value, load_scenario
 from .cases import Case, cases_from_csv, cases_from_grid, cases_from_random, combine, parse_grid, validate_cases
@@ -55,11 +56,12 @@ def make_plan(scenario_path: Path, *, cases_file: Path | None = None, grid: Sequ
         if not cases and not problems:
             problems.append(Problem(COMMAND_LINE, "cases", "no cases: give --cases FILE.csv, --grid or --random N "
                                     "(or [sweep] cases / [sweep.grid] in the scenario)"))
+    folder = Path(output_dir) if output_dir is not None else Path.cwd() / "logs" / spec.name
+    results = Path(results_path or folder / RESULTS_FILE)
+    problems += sweep_output_problems(folder, results)  # where the sweep writes, checked before anything runs
     validated = validate_cases(Path(scenario_path), cases, overrides, problems,
                                resolve=MappedResolver.of_scenario(base, Path(scenario_path)))
-    folder = Path(output_dir) if output_dir is not None else Path.cwd() / "logs" / spec.name
-    return SweepPlan(spec, validated, folder.resolve(), Path(results_path or folder / RESULTS_FILE).resolve(),
-                     record)
+    return SweepPlan(spec, validated, folder.resolve(), results.resolve(), record)
 
 
 def checkpoint_interval(plan: SweepPlan, seconds: float) -> int:

@@ -123,3 +123,27 @@ def test_sigint_stops_a_sweep_started_as_a_background_job(tmp_path, linear_fmu):
             os.kill(found, signal.SIGKILL)
     assert shell.returncode == 130, err
     assert "interrupted:" in err and "resume with: spacecosim sweep" in err and "Traceback" not in err
+
+
+def test_a_second_sweep_into_the_same_folder_is_refused_and_unwritable_folders_are_problems(tmp_path, linear_fmu):
+    """Two sweeps writing one folder at once would run each other's cases over each other's logs and records
+    (the sweep's form of row 7); an output folder under a file was a traceback (row 6)."""
+    from orchestrator.errors import SweepError
+    from orchestrator.sweep.engine import LOCK_FILE, LocalRunner, lock_output_folder, run_sweep
+    from orchestrator.sweep.plan import make_plan
+
+    path = tmp_path / "s.toml"
+    path.write_text(SCENARIO.format(fmu=linear_fmu, isolation="none").replace(", fail_hang_at_s = 0.05", ""))
+    out = tmp_path / "out"
+    plan = make_plan(path, grid=["lin.x0=1"], output_dir=out)
+    held = lock_output_folder(out)  # another sweep runs there now (this process)
+    try:
+        with pytest.raises(SweepError, match=f"another sweep running now \\(pid {os.getpid()}"):
+            run_sweep(plan, LocalRunner(1), progress=False)
+    finally:
+        os.close(held)
+    assert (out / LOCK_FILE).exists() and not list(out.glob("*.mcap"))  # nothing ran
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    with pytest.raises(SweepError, match=f"--output-dir: {a_file} is a file, not a folder"):
+        make_plan(path, grid=["lin.x0=1"], output_dir=a_file)
