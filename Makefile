@@ -31,7 +31,9 @@ bench: build
 clean:
 	rm -rf build $(VENV)
 
-# The bad-input fuzzing at scale (issue 13): 10^5 mutated scenarios and 10^4 damaged logs, with a table of what
+# The bad-input fuzzing at scale (issue 13): 10^5 mutated scenarios and 10^4 damaged logs, and issue 21's edges
+# (run_fuzz.py's defaults: 2 000 damaged FMUs and SSP packages each, 5 000 damaged checkpoint logs, 5 000 sets
+# of output paths, 500 runs into a tiny full file system where a tmpfs can be mounted), with a table of what
 # was tried and what happened (tests/fuzz/run_fuzz.py; the CI suite runs the same strategies, fewer cases).
 fuzz: $(STAMP)
 	$(BIN)/python tests/fuzz/run_fuzz.py --scenarios 100000 --logs 10000

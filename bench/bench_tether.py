@@ -58,7 +58,8 @@ THROUGH_FMU = """
 import json, sys
 from orchestrator.execution import run_scenario
 from orchestrator.scenario import load_scenario
-summary = run_scenario(load_scenario(sys.argv[1]), record=sys.argv[2] == "record", log_path=sys.argv[3])
+summary = run_scenario(load_scenario(sys.argv[1]), record=sys.argv[2] == "record", log_path=sys.argv[3],
+                       overwrite=True)  # a scratch log, written again on every run of the benchmark
 print(json.dumps({"wall_s": summary.wall_time_s - summary.setup_time_s, "setup_s": summary.setup_time_s,
                   "rlv_perigee_km": summary.outputs["tether.rlv_perigee_altitude_km"]}))
 """

@@ -3,8 +3,8 @@
 An FMU and an SSP package are zip files (PKWARE's APPNOTE.TXT). Every member that spacecosim reads or extracts
 is checked, and every failure is a problem naming the archive and the member, never a traceback:
 
-- **its name**: a relative path with forward slashes, no ``..``, no drive or device letter, no NUL, and
-  extracted nowhere but inside the target folder;
+- **its name**: a relative path with forward slashes, no ``..``, no drive or device letter, no NUL, not
+  empty, not twice in the archive, and extracted nowhere but inside the target folder;
 - **encryption**: refused (general purpose flag bit 0; spacecosim holds no passwords);
 - **compression method**: store (0) or deflate (8), the two the FMI standard permits in an FMU and every zip
   tool writes by default (Deflate64, bzip2, LZMA, … are refused by name);
@@ -59,6 +59,8 @@ class ArchiveError(SpacecosimError):
 def member_problem(info: zipfile.ZipInfo) -> str | None:
     """What is wrong with one member as its headers declare it (name, encryption, method, ratio), or None."""
     name = info.filename
+    if not name.strip("/"):
+        return f"member {name!r}: an empty name"
     if "\0" in name or "\\" in name or name.startswith("/") or ":" in name:
         return f"member {name!r}: not a relative path with forward slashes (no drive, device or NUL)"
     if any(part == ".." for part in name.split("/")):
@@ -80,6 +82,9 @@ def archive_problems(archive: zipfile.ZipFile) -> list[str]:
     if len(members) > MAX_MEMBERS:
         return [f"{len(members):,} members, more than the {MAX_MEMBERS:,} an archive may hold"]
     problems = [p for p in map(member_problem, members) if p is not None]
+    seen: set[str] = set()
+    for twice in sorted({info.filename for info in members if info.filename in seen or seen.add(info.filename)}):
+        problems.append(f"member {twice}: appears more than once (which one is meant cannot be told)")
     total = sum(info.file_size for info in members)
     if total > MAX_ARCHIVE_BYTES:
         problems.append(f"its members declare {total:,} bytes in all, beyond the limit of {MAX_ARCHIVE_BYTES:,}")

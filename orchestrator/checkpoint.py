@@ -22,6 +22,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import mmap
 import os
 import struct
 import zlib
@@ -121,9 +122,10 @@ class _Found:
 def find_checkpoint(log: Path) -> tuple[Checkpoint, list[str]]:
     """The last intact checkpoint of a log and the notes on the damaged ones after it (each named, with why
     it cannot be used); ``CheckpointError`` when the log has no checkpoint, or none intact."""
-    found = _checkpoint_attachments(Path(log))
+    found, broken = _checkpoint_attachments(Path(log))
     if not found:
-        raise CheckpointError(f"{log}: the log has no checkpoint (run with --checkpoint-every SECONDS)")
+        raise CheckpointError(f"{log}: the log has no checkpoint (run with --checkpoint-every SECONDS)"
+                              + (f"; {broken}" if broken else ""))
     damaged: list[str] = []
     for entry in reversed(found):
         where = f"{log}: {entry.name or 'a checkpoint'} (byte {entry.offset})"
@@ -139,49 +141,87 @@ def find_checkpoint(log: Path) -> tuple[Checkpoint, list[str]]:
             checkpoint.source = Path(log)
             notes = [f"{text}: not used; resumed from the last intact checkpoint before it, {entry.name} (t = "
                      f"{checkpoint.t_ns / NS_PER_S:.10g} s)" for text in reversed(damaged)]
-            return checkpoint, notes
+            return checkpoint, notes + ([broken] if broken else [])
         damaged.append(f"{where}: a damaged checkpoint ({entry.damage})")
     raise CheckpointError(f"{log}: every checkpoint of the log is damaged, none can be resumed from: "
                           + "; ".join(reversed(damaged)))
 
 
-def _checkpoint_attachments(log: Path) -> list[_Found]:
-    """The checkpoint attachments of an MCAP log in file order, each checked against its CRC-32.
+def _checkpoint_attachments(log: Path) -> tuple[list[_Found], str]:
+    """The checkpoint attachments of an MCAP log in file order, each checked against its CRC-32, and a note
+    when the records of a finished log cannot be followed to its end (damage that may hide a checkpoint).
 
     The records outside chunks are followed by their lengths (chunks are skipped, not decompressed) up to the
-    end of the data section, or up to the last complete record of a log cut short. An attachment counts as a
-    checkpoint by its name or its media type, so that one whose name a flipped bit changed is still reported.
+    end of the data section, or up to where the framing breaks: the last complete record of a log cut short,
+    or a record whose length or opcode a flipped bit changed. Checkpoint records are also found by their
+    names anywhere in the file (one pass of ``find``) and kept when their CRC holds, so that damage elsewhere,
+    before a checkpoint or in a length that makes the framing jump, never hides an intact one.
+    An attachment counts as a checkpoint by its name or its media type, so that one whose name a flipped bit
+    changed is still reported.
     """
-    found: list[_Found] = []
     try:
         with open(log, "rb") as stream:
             size = os.fstat(stream.fileno()).st_size
-            if stream.read(len(MAGIC)) != MAGIC:
-                raise CheckpointError(f"{log}: not an MCAP log (it does not start with the MCAP magic)")
-            offset = len(MAGIC)
-            while True:
-                head = stream.read(_RECORD.size)
-                if len(head) < _RECORD.size:
-                    break  # the end of the file (a log cut short ends here too)
-                opcode, length = _RECORD.unpack(head)
-                if opcode in (_DATA_END, _FOOTER) or length > size - offset - _RECORD.size:
-                    break  # the end of the data section, or a record cut short (a kill) or damaged
-                if opcode != _ATTACHMENT:
-                    stream.seek(length, os.SEEK_CUR)
-                else:
-                    entry = _attachment(stream.read(length), offset)
-                    if entry is not None:
-                        found.append(entry)
-                offset += _RECORD.size + length
-    except OSError as exc:
-        raise CheckpointError(f"{log}: cannot read the log ({exc.strerror or exc})") from None
+            if size == 0:
+                return [], ""
+            with mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ) as data:
+                found: list[_Found] = []
+                broken = ""
+                mcap = data[:len(MAGIC)] == MAGIC
+                offset = len(MAGIC) if mcap else 0
+                while mcap and offset + _RECORD.size <= size:
+                    opcode, length = _RECORD.unpack_from(data, offset)
+                    if opcode in (_DATA_END, _FOOTER):
+                        break  # the end of the data section
+                    if length > size - offset - _RECORD.size:  # a record cut short (a kill), or damaged
+                        if data[size - len(MAGIC):] == MAGIC:  # a finished log: damaged
+                            broken = (f"{log}: the log is damaged at byte {offset} (a record there claims more "
+                                      "bytes than the file holds); a checkpoint after it may be lost")
+                        break
+                    if opcode == _ATTACHMENT:
+                        entry = _attachment(data[offset + _RECORD.size:offset + _RECORD.size + length], offset)
+                        if entry is not None:
+                            found.append(entry)
+                    offset += _RECORD.size + length
+                known = {entry.offset for entry in found}  # and those a damaged length made it jump over
+                found += [entry for entry in _intact_beyond(data, len(MAGIC) if mcap else 0)
+                          if entry.offset not in known]
+                found.sort(key=lambda entry: entry.offset)
+    except (OSError, ValueError) as exc:
+        raise CheckpointError(f"{log}: cannot read the log ({getattr(exc, 'strerror', None) or exc})") from None
+    if not mcap and not found:
+        raise CheckpointError(f"{log}: not an MCAP log (it does not start with the MCAP magic)")
+    return found, broken
+
+
+_UNPARSED = "its record does not parse"
+_NAME_AT = _RECORD.size + 16 + 4  # an attachment's name: after opcode, length, log_time, create_time, its length
+
+
+def _intact_beyond(data, start: int) -> list[_Found]:
+    """Checkpoint attachment records at or after ``start`` found by their names (``checkpoint/``), kept when
+    their fields parse to the record's length (intact, or failing their CRC: a damaged checkpoint); what
+    does not parse there cannot be told to be a record at all."""
+    found, size, prefix = [], len(data), NAME_PREFIX.encode()
+    at = data.find(prefix, start + _NAME_AT)
+    while at != -1:
+        record = at - _NAME_AT
+        if data[record] == _ATTACHMENT:
+            (length,) = struct.unpack_from("<Q", data, record + 1)
+            if length <= size - record - _RECORD.size:
+                entry = _attachment(data[record + _RECORD.size:record + _RECORD.size + length], record)
+                if entry is not None and entry.damage != _UNPARSED:  # intact, or a whole record failing its CRC
+                    found.append(entry)
+        at = data.find(prefix, at + 1)
     return found
 
 
 def _attachment(body: bytes, offset: int) -> _Found | None:
     """A checkpoint attachment's record body (MCAP: log_time, create_time, name, media_type, data, crc) checked;
     None for an attachment that is not a checkpoint."""
-    try:
+    name = media_type = ""
+    data, crc, intact = b"", 0, False
+    try:  # each field in turn: what parsed before a field that does not still names the record
         at = 16
         (name_length,) = struct.unpack_from("<I", body, at)
         name = body[at + 4:at + 4 + name_length].decode("utf-8", "replace")
@@ -195,12 +235,12 @@ def _attachment(body: bytes, offset: int) -> _Found | None:
         at += data_length
         (crc,) = struct.unpack_from("<I", body, at)
         intact = at + 4 == len(body)
-    except struct.error:
-        name, media_type, data, crc, intact = "", "", b"", 0, False
+    except (struct.error, OverflowError):  # a field cut, or a length beyond any offset
+        intact = False
     if not (name.startswith(NAME_PREFIX) or media_type == MEDIA_TYPE):
         return None
     if not intact:
-        return _Found(name, offset, None, "its record does not parse")
+        return _Found(name, offset, None, _UNPARSED)
     if crc == 0:
         return _Found(name, offset, None, "its CRC-32 is 0, not computed, so it cannot be told intact")
     actual = zlib.crc32(memoryview(body)[:-4])

@@ -22,6 +22,7 @@ import fcntl
 import io
 import logging
 import os
+import stat
 from collections.abc import Callable
 from pathlib import Path
 
@@ -88,14 +89,20 @@ class LogFile(io.RawIOBase):
         path = Path(path)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise RecordingError(f"cannot create the folder of the log {path}: {os_error_text(exc)}") from None
+        except (OSError, ValueError) as exc:
+            text = os_error_text(exc) if isinstance(exc, OSError) else str(exc)
+            raise RecordingError(f"cannot create the folder of the log {path!s:.300}: {text}") from None
         flags = os.O_WRONLY | os.O_CREAT | getattr(os, "O_CLOEXEC", 0)
         try:
             try:
                 fd = os.open(path, flags | os.O_EXCL, 0o666)
                 _refuse_if_locked(fd, path)
             except FileExistsError:  # (read-only to look at a file it may not replace)
+                mode = os.stat(path).st_mode
+                if not stat.S_ISREG(mode):
+                    raise RecordingError(f"cannot write the log {path}: " + (
+                        "it is a folder" if stat.S_ISDIR(mode) else "it is not a regular file (a device, a FIFO, …)")
+                    ) from None
                 fd = os.open(path, (os.O_WRONLY if overwrite else os.O_RDONLY) | getattr(os, "O_CLOEXEC", 0))
                 _refuse_if_locked(fd, path)
                 if not overwrite:
@@ -107,6 +114,8 @@ class LogFile(io.RawIOBase):
             raise RecordingError(f"cannot write the log {path}: it is a folder") from None
         except OSError as exc:
             raise RecordingError(f"cannot write the log {path}: {os_error_text(exc)}") from None
+        except ValueError as exc:  # a NUL in the name
+            raise RecordingError(f"cannot write the log {str(path)!r}: {exc}") from None
         return cls(path, fd, on_failure)
 
     # ------------------------------------------------------------------ io.RawIOBase (what the writer calls)

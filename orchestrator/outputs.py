@@ -35,15 +35,25 @@ def _unwritable(folder: Path) -> str | None:
     return f"{folder} cannot be written (permission denied)"
 
 
+def _bad_name(path: Path) -> str | None:
+    if "\0" in os.fspath(path):
+        return f"{str(path)!r} cannot be used as a file name (it holds a NUL character)"
+    return None
+
+
 def folder_problem(folder: Path) -> str | None:
     """Why files cannot be written into ``folder`` (made first if need be), or None."""
     try:
         folder = Path(folder)
+        if _bad_name(folder):
+            return _bad_name(folder)
         if folder.exists():
             return _unwritable(folder) if folder.is_dir() else f"{folder} is a file, not a folder"
         ancestor = folder.absolute()
-        while not ancestor.exists() and ancestor != ancestor.parent:
+        while not os.path.lexists(ancestor) and ancestor != ancestor.parent:
             ancestor = ancestor.parent
+        if ancestor.is_symlink() and not ancestor.exists():
+            return f"{ancestor} is a symbolic link that leads nowhere (broken, or a loop)"
         if not ancestor.is_dir():
             return f"{ancestor} is a file: no folder can be made under it"
         reason = _unwritable(ancestor)
@@ -58,6 +68,10 @@ def file_problem(path: Path) -> str | None:
     """Why the file ``path`` cannot be written (its folder made first if need be), or None."""
     try:
         path = Path(path)
+        if _bad_name(path):
+            return _bad_name(path)
+        if path.is_symlink() and not path.exists():
+            return f"{path} is a symbolic link that leads nowhere (broken, or a loop)"
         if path.is_dir():
             return f"{path} is a folder"
         if path.exists() and not os.access(path, os.W_OK):
@@ -72,7 +86,7 @@ def file_problem(path: Path) -> str | None:
 def being_written(path: Path) -> str | None:
     """Who is writing the log ``path`` now (it holds its lock: orchestrator/logfile.py), or None."""
     try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_CLOEXEC", 0))
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))  # (a FIFO: no waiting)
     except (OSError, ValueError):
         return None
     try:
@@ -113,7 +127,7 @@ def run_output_problems(*, log: Path | None, output_dir: Path | None, record: bo
 
     inputs = list(inputs)
     if log is not None:
-        reason = file_problem(log)
+        reason = file_problem(log) or _not_regular(log)
         writer = being_written(log) if reason is None else None
         if reason is not None:
             problem("--log", reason)
@@ -146,6 +160,16 @@ def run_output_problems(*, log: Path | None, output_dir: Path | None, record: bo
             problem("--summary-json", f"{summary_json} exists and is not a run summary: it is replaced only with "
                                       "--overwrite")
     return problems
+
+
+def _not_regular(path: Path) -> str | None:
+    """A log must be a regular file (a device or a FIFO cannot be claimed, locked and emptied)."""
+    try:
+        if Path(path).exists() and not Path(path).is_file():
+            return f"{path} is not a regular file (a device, a FIFO, …): a log is written to a file"
+    except (OSError, ValueError):
+        return None
+    return None
 
 
 def _exists(path: Path) -> bool:

@@ -109,6 +109,10 @@ def write_summary_json(path: Path | None, summary: RunSummary) -> bool:
     text = json.dumps(summary.to_dict(), indent=2, default=str) + "\n"
     staged = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
+        if path.exists() and not path.is_file():  # /dev/stdout, a FIFO: written to, never replaced
+            with open(path, "w") as sink:
+                sink.write(text)
+            return True
         path.parent.mkdir(parents=True, exist_ok=True)
         staged.write_text(text)
         os.replace(staged, path)

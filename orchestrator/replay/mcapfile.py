@@ -118,7 +118,7 @@ def split_records(data: bytes) -> list[Any]:
 
 def attachment_crc_holds(body: bytes) -> bool:
     """An Attachment record's body (after opcode and length) matches the CRC-32 it ends with, which covers
-    every field before it (MCAP spec; 0 means not computed, which spacecosim's writer never leaves)."""
+    every field before it (the MCAP format; 0 means not computed, which spacecosim's writer never leaves)."""
     if len(body) < 4:
         return False
     stored = int.from_bytes(body[-4:], "little")

@@ -7,6 +7,7 @@ the code under test.
 
 from __future__ import annotations
 
+import contextlib
 import struct
 import zipfile
 from pathlib import Path
@@ -214,3 +215,19 @@ def test_a_member_that_holds_more_than_it_declares_is_refused(tmp_path):
     with pytest.raises(ArchiveError, match="fails its CRC-32"):
         extract(path, tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_an_empty_or_repeated_member_name_is_a_problem(linear_fmu, tmp_path):
+    """Found by the fuzzing (tests/fuzz/edges.py): an empty name was an IndexError, a repeated one extracted
+    the second over the first."""
+    for name, expected in (("", "an empty name"), ("modelDescription.xml", "appears more than once")):
+        path = restored(linear_fmu, tmp_path / "named.fmu")
+        with pytest.warns(UserWarning) if name else contextlib.nullcontext(), zipfile.ZipFile(path, "a") as archive:
+            info = zipfile.ZipInfo("x")
+            info.filename = name  # as another tool may write it (zipfile itself would refuse or warn)
+            archive.writestr(info, b"<fmiModelDescription/>")
+        with pytest.raises(ArchiveError, match=expected):
+            verify(path)
+        with pytest.raises(ArchiveError, match=expected):
+            extract(path, tmp_path / "out")
+        assert not (tmp_path / "out").exists()

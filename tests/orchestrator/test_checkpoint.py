@@ -111,7 +111,7 @@ def test_checkpoints_need_a_log_and_fmus_that_serialize_their_state(oscillator, 
 
 
 def _attachment_data_spans(data: bytes) -> list[tuple[str, int, int]]:
-    """(name, start, end) of the data of every attachment of an MCAP file, by its record layout (MCAP spec:
+    """(name, start, end) of the data of every attachment of an MCAP file, by its record layout (the MCAP format:
     opcode, length, log_time, create_time, name, media_type, data, crc), found independently of the reader."""
     import struct
 
@@ -195,3 +195,40 @@ def test_a_checkpoint_cut_short_by_a_kill_is_passed_over_for_the_last_complete_o
     (tmp_path / "killed.mcap").write_bytes(data[:last[1] + 10])  # the file ends inside the last checkpoint
     checkpoint, notes = find_checkpoint(tmp_path / "killed.mcap")
     assert checkpoint.t_ns == round(1.5 * NS) and notes == []
+
+
+def test_a_checkpoint_record_claiming_an_impossible_data_length_is_damage_not_a_traceback(tmp_path):
+    """Found by the fuzzing (tests/fuzz/edges.py): bytes overwritten in a checkpoint's data length field."""
+    import struct
+
+    slaves = {**ring(), "c": quiet()}
+    log = tmp_path / "long.mcap"
+    run_scenario(the_scenario(slaves), log_path=log, make_slave=lambda i: slaves[i.name],
+                 checkpoint_every_ns=round(0.5 * NS))
+    data = bytearray(log.read_bytes())
+    _, start, _ = _attachment_data_spans(bytes(data))[-1]
+    struct.pack_into("<Q", data, start - 8, 2**64 - 1)  # the last checkpoint's data length
+    log.write_bytes(bytes(data))
+    checkpoint, notes = find_checkpoint(log)
+    assert checkpoint.t_ns == round(1.5 * NS) and any("does not parse" in n for n in notes)
+
+
+def test_a_sweep_case_passes_a_damaged_checkpoint_over_with_a_note(oscillator, tmp_path):
+    """The sweep's case process resumes through the same reader (orchestrator/sweep/child.py): the damaged
+    last checkpoint is named in the case's note, and the case continues from the one before it."""
+    from orchestrator.outcome import CaseOutcome, Status
+    from orchestrator.scenario import load_scenario
+    from orchestrator.sweep.child import CaseTask, run_checkpointed
+
+    scenario = load_scenario(oscillator(stop=2.0, step=0.05), {"simulation.isolation": "none"})
+    log = tmp_path / "case.mcap"
+    run_scenario(scenario, log_path=log, checkpoint_every_ns=NS // 2)
+    data = bytearray(log.read_bytes())
+    _flip_a_port_value(data, *_attachment_data_spans(bytes(data))[-1][1:])
+    log.write_bytes(bytes(data))
+    resumed = CaseOutcome(Status.PENDING)
+    summary = run_checkpointed(CaseTask("case", scenario, str(log), checkpoint_every_ns=NS // 2, resume=True),
+                               resumed)
+    assert summary.ok and resumed.resumed_from_s == 1.5
+    assert f"{NAME_PREFIX}{2 * NS}" in resumed.note and "fails its CRC-32" in resumed.note
+    assert (tmp_path / "case.resumed-1.mcap").exists()

@@ -127,3 +127,25 @@ def test_the_summary_replaces_an_earlier_summary_but_not_another_file(oscillator
     assert main(["run", str(path), "--no-record", "--summary-json", str(notes), *INLINE]) == 1
     assert "exists and is not a run summary" in capsys.readouterr().err
     assert notes.read_text() == '{"mine": true}'
+
+
+def test_links_that_lead_nowhere_nul_names_fifos_and_devices_are_problems(oscillator, tmp_path, capsys):
+    """Found by the fuzzing (tests/fuzz/edges.py): each passed the output check and then failed to open, or
+    (a FIFO) would have waited for a reader for ever; /dev/null as --summary-json would have been replaced by a
+    file (the summary is written whole through a temporary file renamed over it)."""
+    path = oscillator(stop=0.5, step=0.05)
+    (tmp_path / "loop").symlink_to(tmp_path / "loop")
+    os.mkfifo(tmp_path / "fifo")
+    cases = {str(tmp_path / "loop" / "x.mcap"): "is a symbolic link that leads nowhere (broken, or a loop)",
+             str(tmp_path / "bad\0name.mcap"): "cannot be used as a file name (it holds a NUL character)",
+             str(tmp_path / "fifo"): "is not a regular file (a device, a FIFO, …)",
+             "/dev/null": "is not a regular file"}
+    for log, expected in cases.items():
+        for extra in ([], ["--overwrite"]):
+            assert main(["validate", str(path), "--log", log, *extra]) == 1
+            err = capsys.readouterr().err
+            assert expected in err and "Traceback" not in err, (log, err)
+        with pytest.raises(RecordingError):
+            McapRecorder(log, 0, overwrite=True).close()  # the check when the file is opened
+    assert main(["run", str(path), "--no-record", "--summary-json", "/dev/null", *INLINE]) == 0
+    assert os.path.exists("/dev/null") and not os.path.isfile("/dev/null")  # still the device
