@@ -10,6 +10,11 @@ non-finite) and a digest of the scenario.
 run does, restores the last checkpoint of LOG into them and runs on into a new log: the results are those of
 the run that was never interrupted, bit for bit (tests/orchestrator/test_checkpoint.py). Attachments are read
 record by record, so a log cut short by a crash or a kill still gives its last complete checkpoint.
+
+Every checkpoint read is checked against its attachment's CRC-32 (MCAP: over every field of the record before
+it; the writer always fills it in), and its name against the time it holds. A damaged checkpoint is never
+used: the run resumes from the last one before it that is intact, and ``find_checkpoint`` says so in a note;
+a log whose checkpoints are all damaged is refused (``CheckpointError``).
 """
 
 from __future__ import annotations
@@ -17,20 +22,23 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import mmap
+import os
+import struct
+import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.exceptions import McapError
-from mcap.records import Attachment
-from mcap.stream_reader import StreamReader
-
 from .errors import CheckpointError
-from .scenario import Scenario
+from .scenario import NS_PER_S, Scenario
 
 MEDIA_TYPE = "application/vnd.spacecosim.checkpoint+json"
 NAME_PREFIX = "checkpoint/"
 FORMAT = 1
+MAGIC = b"\x89MCAP0\r\n"
+_RECORD = struct.Struct("<BQ")  # an MCAP record's opcode and length
+_ATTACHMENT, _DATA_END, _FOOTER = 0x09, 0x0F, 0x02
 
 
 @dataclass
@@ -49,9 +57,11 @@ class Checkpoint:
     warnings: list[str] = field(default_factory=list)
     waiting_triggers: list[int] = field(default_factory=list)  # indices of the 'when' events not applied yet
     format: int = FORMAT
+    source: Path | None = field(default=None, compare=False)  # the log it was read from (not stored)
 
     def to_bytes(self) -> bytes:
         data = asdict(self)
+        del data["source"]
         data["slaves"] = {name: base64.b64encode(state).decode("ascii") for name, state in self.slaves.items()}
         data["ports"] = [[_encode(value) for value in values] for values in self.ports]
         return json.dumps(data).encode("utf-8")
@@ -95,18 +105,145 @@ def require_serializable(scenario: Scenario) -> None:
 
 
 def last_checkpoint(log: Path) -> Checkpoint:
-    """The last complete checkpoint in a log (also one cut short); ``CheckpointError`` if it has none."""
-    found = None
+    """The last intact checkpoint in a log (also one cut short); ``CheckpointError`` if it has none."""
+    return find_checkpoint(log)[0]
+
+
+@dataclass(frozen=True)
+class _Found:
+    """One checkpoint attachment of a log: its name and place, and its data or what is wrong with it."""
+
+    name: str
+    offset: int
+    data: bytes | None
+    damage: str = ""
+
+
+def find_checkpoint(log: Path) -> tuple[Checkpoint, list[str]]:
+    """The last intact checkpoint of a log and the notes on the damaged ones after it (each named, with why
+    it cannot be used); ``CheckpointError`` when the log has no checkpoint, or none intact."""
+    found, broken = _checkpoint_attachments(Path(log))
+    if not found:
+        raise CheckpointError(f"{log}: the log has no checkpoint (run with --checkpoint-every SECONDS)"
+                              + (f"; {broken}" if broken else ""))
+    damaged: list[str] = []
+    for entry in reversed(found):
+        where = f"{log}: {entry.name or 'a checkpoint'} (byte {entry.offset})"
+        if entry.data is not None:
+            try:
+                checkpoint = Checkpoint.from_bytes(entry.data, where)
+                if entry.name != f"{NAME_PREFIX}{checkpoint.t_ns}":
+                    raise CheckpointError(f"{where}: a damaged checkpoint (its name does not match the time it holds, "
+                                          f"{checkpoint.t_ns} ns)")
+            except CheckpointError as exc:
+                damaged.append(str(exc))
+                continue
+            checkpoint.source = Path(log)
+            notes = [f"{text}: not used; resumed from the last intact checkpoint before it, {entry.name} (t = "
+                     f"{checkpoint.t_ns / NS_PER_S:.10g} s)" for text in reversed(damaged)]
+            return checkpoint, notes + ([broken] if broken else [])
+        damaged.append(f"{where}: a damaged checkpoint ({entry.damage})")
+    raise CheckpointError(f"{log}: every checkpoint of the log is damaged, none can be resumed from: "
+                          + "; ".join(reversed(damaged)))
+
+
+def _checkpoint_attachments(log: Path) -> tuple[list[_Found], str]:
+    """The checkpoint attachments of an MCAP log in file order, each checked against its CRC-32, and a note
+    when the records of a finished log cannot be followed to its end (damage that may hide a checkpoint).
+
+    The records outside chunks are followed by their lengths (chunks are skipped, not decompressed) up to the
+    end of the data section, or up to where the framing breaks: the last complete record of a log cut short,
+    or a record whose length or opcode a flipped bit changed. Checkpoint records are also found by their
+    names anywhere in the file (one pass of ``find``) and kept when their CRC holds, so that damage elsewhere,
+    before a checkpoint or in a length that makes the framing jump, never hides an intact one.
+    An attachment counts as a checkpoint by its name or its media type, so that one whose name a flipped bit
+    changed is still reported.
+    """
     try:
         with open(log, "rb") as stream:
-            try:
-                for record in StreamReader(stream, skip_magic=False).records:
-                    if isinstance(record, Attachment) and record.name.startswith(NAME_PREFIX):
-                        found = record
-            except (McapError, EOFError, ValueError, OSError):
-                pass  # cut short: what was read before is complete
-    except OSError as exc:
-        raise CheckpointError(f"{log}: cannot read the log ({exc.strerror or exc})") from None
-    if found is None:
-        raise CheckpointError(f"{log}: the log has no checkpoint (run with --checkpoint-every SECONDS)")
-    return Checkpoint.from_bytes(found.data, f"{log}: {found.name}")
+            size = os.fstat(stream.fileno()).st_size
+            if size == 0:
+                return [], ""
+            with mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ) as data:
+                found: list[_Found] = []
+                broken = ""
+                mcap = data[:len(MAGIC)] == MAGIC
+                offset = len(MAGIC) if mcap else 0
+                while mcap and offset + _RECORD.size <= size:
+                    opcode, length = _RECORD.unpack_from(data, offset)
+                    if opcode in (_DATA_END, _FOOTER):
+                        break  # the end of the data section
+                    if length > size - offset - _RECORD.size:  # a record cut short (a kill), or damaged
+                        if data[size - len(MAGIC):] == MAGIC:  # a finished log: damaged
+                            broken = (f"{log}: the log is damaged at byte {offset} (a record there claims more "
+                                      "bytes than the file holds); a checkpoint after it may be lost")
+                        break
+                    if opcode == _ATTACHMENT:
+                        entry = _attachment(data[offset + _RECORD.size:offset + _RECORD.size + length], offset)
+                        if entry is not None:
+                            found.append(entry)
+                    offset += _RECORD.size + length
+                known = {entry.offset for entry in found}  # and those a damaged length made it jump over
+                found += [entry for entry in _intact_beyond(data, len(MAGIC) if mcap else 0)
+                          if entry.offset not in known]
+                found.sort(key=lambda entry: entry.offset)
+    except (OSError, ValueError) as exc:
+        raise CheckpointError(f"{log}: cannot read the log ({getattr(exc, 'strerror', None) or exc})") from None
+    if not mcap and not found:
+        raise CheckpointError(f"{log}: not an MCAP log (it does not start with the MCAP magic)")
+    return found, broken
+
+
+_UNPARSED = "its record does not parse"
+_NAME_AT = _RECORD.size + 16 + 4  # an attachment's name: after opcode, length, log_time, create_time, its length
+
+
+def _intact_beyond(data, start: int) -> list[_Found]:
+    """Checkpoint attachment records at or after ``start`` found by their names (``checkpoint/``), kept when
+    their fields parse to the record's length (intact, or failing their CRC: a damaged checkpoint); what
+    does not parse there cannot be told to be a record at all."""
+    found, size, prefix = [], len(data), NAME_PREFIX.encode()
+    at = data.find(prefix, start + _NAME_AT)
+    while at != -1:
+        record = at - _NAME_AT
+        if data[record] == _ATTACHMENT:
+            (length,) = struct.unpack_from("<Q", data, record + 1)
+            if length <= size - record - _RECORD.size:
+                entry = _attachment(data[record + _RECORD.size:record + _RECORD.size + length], record)
+                if entry is not None and entry.damage != _UNPARSED:  # intact, or a whole record failing its CRC
+                    found.append(entry)
+        at = data.find(prefix, at + 1)
+    return found
+
+
+def _attachment(body: bytes, offset: int) -> _Found | None:
+    """A checkpoint attachment's record body (MCAP: log_time, create_time, name, media_type, data, crc) checked;
+    None for an attachment that is not a checkpoint."""
+    name = media_type = ""
+    data, crc, intact = b"", 0, False
+    try:  # each field in turn: what parsed before a field that does not still names the record
+        at = 16
+        (name_length,) = struct.unpack_from("<I", body, at)
+        name = body[at + 4:at + 4 + name_length].decode("utf-8", "replace")
+        at += 4 + name_length
+        (media_length,) = struct.unpack_from("<I", body, at)
+        media_type = body[at + 4:at + 4 + media_length].decode("utf-8", "replace")
+        at += 4 + media_length
+        (data_length,) = struct.unpack_from("<Q", body, at)
+        at += 8
+        data = body[at:at + data_length]
+        at += data_length
+        (crc,) = struct.unpack_from("<I", body, at)
+        intact = at + 4 == len(body)
+    except (struct.error, OverflowError):  # a field cut, or a length beyond any offset
+        intact = False
+    if not (name.startswith(NAME_PREFIX) or media_type == MEDIA_TYPE):
+        return None
+    if not intact:
+        return _Found(name, offset, None, _UNPARSED)
+    if crc == 0:
+        return _Found(name, offset, None, "its CRC-32 is 0, not computed, so it cannot be told intact")
+    actual = zlib.crc32(memoryview(body)[:-4])
+    if actual != crc:
+        return _Found(name, offset, None, f"it fails its CRC-32: {actual:08x} against {crc:08x} stored")
+    return _Found(name, offset, data)

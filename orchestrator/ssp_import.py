@@ -35,6 +35,7 @@ import math
 import posixpath
 import re
 import shutil
+import struct
 import tempfile
 import zipfile
 from collections.abc import Mapping
@@ -44,6 +45,7 @@ from typing import Any, BinaryIO
 from urllib.parse import unquote, urlparse
 from xml.etree import ElementTree
 
+from .archives import ArchiveError, archive_problems, copy_member, read_member
 from .errors import Problem, ScenarioError, SspImportError
 from .resolver import Resolver
 from .scenario import NS_PER_S, FmuModel, Scenario, Value, Variable, load_scenario, read_fmu_model
@@ -156,7 +158,7 @@ class _Reader:
         self.notes: list[str] = []
         self.units: dict[str, tuple[float, float, dict[str, int]]] = {}
         self.components: dict[str, _Component] = {}  # by SSD name
-        self.extracted: dict[str, Path] = {}  # package entry → extracted file
+        self.extracted: dict[str, Path | None] = {}  # package entry → extracted file (None: it could not be)
         self.base_step_ns: int | None = None
 
     def problem(self, where: str, message: str, file: str | None = None) -> None:
@@ -167,12 +169,15 @@ class _Reader:
             return ElementTree.fromstring(self.files.read(name))
         except KeyError:
             self.problem(where, f"the package has no file {name!r}")
+        except ValueError as exc:  # the member is damaged or unsafe (orchestrator/archives.py)
+            self.problem(where, str(exc), name)
         except ElementTree.ParseError as exc:
             self.problem(where, f"{name} is not well-formed XML: {exc}")
         return None
 
-    def extract(self, entry: str) -> Path:
-        """Extract one FMU of the package into the FMU folder (once per entry, file names kept unique)."""
+    def extract(self, entry: str, where: str) -> Path | None:
+        """Extract one FMU of the package into the FMU folder (once per entry, file names kept unique), its
+        member checked as it is copied (orchestrator/archives.py); None, with a problem, when it cannot be."""
         if entry not in self.extracted:
             stem, n = posixpath.splitext(posixpath.basename(entry))[0], 1
             target = self.fmu_dir / f"{stem}.fmu"
@@ -180,10 +185,24 @@ class _Reader:
                 n += 1
                 target = self.fmu_dir / f"{stem}-{n}.fmu"
             self.fmu_dir.mkdir(parents=True, exist_ok=True)
-            with self.files.open(entry) as source, open(target, "wb") as sink:
-                shutil.copyfileobj(source, sink)
-            self.extracted[entry] = target
+            self.extracted[entry] = target  # (removed with the others if the import fails)
+            try:
+                with open(target, "wb") as sink:
+                    self.files.copy(entry, sink)
+            except ValueError as exc:  # a damaged or unsafe member (orchestrator/archives.py)
+                target.unlink(missing_ok=True)
+                self.problem(where, str(exc), entry)
+                self.extracted[entry] = None
         return self.extracted[entry]
+
+    def remove_extracted(self, created: bool) -> None:
+        """Remove the files this import extracted (and the FMU folder, when it made it)."""
+        for path in self.extracted.values():
+            if path is not None:
+                with contextlib.suppress(OSError):
+                    path.unlink(missing_ok=True)
+        if created:
+            shutil.rmtree(self.fmu_dir, ignore_errors=True)
 
     def unsupported_children(self, element: ElementTree.Element, known: set[str], where: str) -> None:
         """A problem for every child element this reader does not know (never dropped silently)."""
@@ -490,9 +509,14 @@ class _Component:
                       else "inside the package")
             reader.problem(where, f"source {source!r} is not a file of the package (the FMU must be {inside})")
             return None
-        path = reader.extract(entry)
+        path = reader.extract(entry, where)
+        if path is None:
+            return None
         try:
             model = read_fmu_model(path)
+        except ArchiveError as exc:
+            reader.problem(where, f"the FMU {source} cannot be used: {'; '.join(exc.problems)}", entry)
+            return None
         except Exception as exc:  # a broken FMU: report it, do not crash
             reader.problem(where, f"cannot read {source} as an FMI 2.0 co-simulation FMU: {exc}")
             return None
@@ -631,13 +655,19 @@ def import_ssp(package: str | Path, fmu_dir: str | Path) -> SspImport:
     files = package_files(package)
     try:
         reader = _Reader(files, fmu_dir)
+        created = not fmu_dir.exists()
         try:
             document = reader.read()
         except OSError as exc:  # the FMU folder cannot be written (or a file of a folder package read)
+            reader.remove_extracted(created)
             raise SspImportError([Problem(str(package), "(FMUs)", f"cannot extract into {fmu_dir}: {exc}")]) from None
+        except BaseException:
+            reader.remove_extracted(created)
+            raise
     finally:
         files.close()
     if reader.problems:
+        reader.remove_extracted(created)
         raise SspImportError(reader.problems)
     return SspImport(package, document, {c.instance: c.path for c in reader.components.values()}, reader.notes)
 
@@ -652,8 +682,12 @@ class _Zip:
         self.path = path
         try:
             self.archive = zipfile.ZipFile(path)
-        except (OSError, zipfile.BadZipFile) as exc:
+        except (OSError, zipfile.BadZipFile, ValueError, NotImplementedError, EOFError, struct.error) as exc:
             raise SspImportError([Problem(str(path), "(file)", f"not a readable SSP package (zip): {exc}")]) from None
+        unsafe = archive_problems(self.archive)  # names, methods, encryption, declared sizes: before any read
+        if unsafe:
+            self.archive.close()
+            raise SspImportError([Problem(str(path), "(file)", text) for text in unsafe])
         self.names = set(self.archive.namelist())
         self.ssd = SSD_NAME
 
@@ -664,10 +698,13 @@ class _Zip:
         return entry in self.names
 
     def read(self, entry: str) -> bytes:
-        return self.archive.read(entry)  # KeyError when absent
+        """The member's bytes, checked (orchestrator/archives.py): ``KeyError`` when absent, ``ValueError`` when
+        damaged."""
+        return read_member(self.archive, entry)
 
-    def open(self, entry: str) -> BinaryIO:
-        return self.archive.open(entry)
+    def copy(self, entry: str, sink: BinaryIO) -> None:
+        """Copy the member into ``sink``, checking its CRC and size (``ValueError`` when damaged)."""
+        copy_member(self.archive, self.archive.getinfo(entry), sink)
 
     def other_ssds(self) -> list[str]:
         return sorted(n for n in self.names if n.endswith(".ssd") and "/" not in n and n != self.ssd)
@@ -696,8 +733,9 @@ class _Folder:
         except FileNotFoundError:
             raise KeyError(entry) from None
 
-    def open(self, entry: str) -> BinaryIO:
-        return open(self.root / entry, "rb")
+    def copy(self, entry: str, sink: BinaryIO) -> None:
+        with open(self.root / entry, "rb") as source:
+            shutil.copyfileobj(source, sink)
 
     def other_ssds(self) -> list[str]:
         return [] if self.ssd != SSD_NAME else sorted(

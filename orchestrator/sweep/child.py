@@ -16,15 +16,17 @@ thread per worker slot) and inside a Dask task, so that a Dask worker never load
 
 A case process has a process group of its own, so that a terminal's Ctrl-C (sent to the whole foreground
 group) reaches only the sweep, which interrupts each case once; and it is sent SIGTERM when its parent (the
-fork server) ends, which it does when the sweep process ends, however it ends.
+fork server) ends, which it does when the sweep process ends, however it ends (``case_process_main``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import multiprocessing.spawn
 import os
 import signal
+import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -81,7 +83,7 @@ def _interrupt_once(signum, frame):  # noqa: ARG001 (signal handler signature)
 
 def run_case(task: CaseTask) -> CaseOutcome:
     """Run one case in this process; returns its outcome (never raises)."""
-    from ..errors import CheckpointError, FmuProcessError, RunError
+    from ..errors import CheckpointError, FmuProcessError, RunError, SpacecosimError
     from ..execution import run_scenario
 
     started = time.perf_counter()
@@ -90,7 +92,8 @@ def run_case(task: CaseTask) -> CaseOutcome:
         if task.log_path:
             Path(task.log_path).parent.mkdir(parents=True, exist_ok=True)
         if task.checkpoint_every_ns is None:
-            summary = run_scenario(task.scenario, log_path=task.log_path, record=task.log_path is not None)
+            summary = run_scenario(task.scenario, log_path=task.log_path, record=task.log_path is not None,
+                                   overwrite=True)  # the sweep's own folder: a case run again replaces its log
         else:
             summary = run_checkpointed(task, resumed)
         outcome = CaseOutcome.of_summary(summary)
@@ -101,7 +104,8 @@ def run_case(task: CaseTask) -> CaseOutcome:
         if isinstance(error, FmuProcessError) and not error.timed_out:
             # the FMU's worker process died: retried, as a case whose own process died
             outcome.status, outcome.exit_code = Status.DIED, error.exit_code
-    except CheckpointError as exc:  # checkpoints cannot be written (the sweep checks this before it starts)
+    except (CheckpointError, SpacecosimError) as exc:  # checkpoints cannot be written (the sweep checks this
+        # before it starts), the log cannot be written (another run writes it)
         outcome = CaseOutcome(Status.FAILED, str(exc), log_path=task.log_path or "")
     except KeyboardInterrupt:
         outcome = CaseOutcome(Status.INTERRUPTED, "interrupted before the run started", log_path=task.log_path or "")
@@ -123,7 +127,7 @@ def run_checkpointed(task: CaseTask, resumed: CaseOutcome):
     or one the FMUs cannot restore) is passed over; with none usable the case restarts into ``<case>.mcap``
     (its resumed logs, which continued the old one, are removed) and ``resumed.note`` says why. Sets
     ``resumed.resumed_from_s``/``resumed_from_log`` when it resumed; returns the run's summary."""
-    from ..checkpoint import last_checkpoint, scenario_digest
+    from ..checkpoint import find_checkpoint, scenario_digest
     from ..errors import CheckpointError
     from ..execution import run_scenario
     from ..scenario import NS_PER_S
@@ -135,7 +139,7 @@ def run_checkpointed(task: CaseTask, resumed: CaseOutcome):
     digest = scenario_digest(task.scenario) if chain else ""
     for _, path in reversed(chain):
         try:
-            checkpoint = last_checkpoint(path)
+            checkpoint, damaged = find_checkpoint(path)
             if checkpoint.scenario_digest != digest:
                 raise CheckpointError(f"{path}: its checkpoint is of another scenario (file, --set or FMUs differ)")
         except CheckpointError as exc:
@@ -143,32 +147,64 @@ def run_checkpointed(task: CaseTask, resumed: CaseOutcome):
             continue
         target = resumed_log(log, chain[-1][0] + 1)
         resumed.resumed_from_s, resumed.resumed_from_log = checkpoint.t_ns / NS_PER_S, str(path)
+        resumed.note = "; ".join([*notes, *damaged])  # what was passed over to get here
         try:
             return run_scenario(task.scenario, log_path=target, checkpoint_every_ns=task.checkpoint_every_ns,
-                                resume=checkpoint)
+                                resume=checkpoint, overwrite=True)
         except CheckpointError as exc:  # the FMUs could not take the state back: nothing ran
-            notes.append(f"{path}: {exc}")
-            resumed.resumed_from_s, resumed.resumed_from_log = None, ""
+            notes.extend([*damaged, f"{path}: {exc}"])
+            resumed.resumed_from_s, resumed.resumed_from_log, resumed.note = None, "", ""
             target.unlink(missing_ok=True)
     if notes:
         resumed.note = f"restarted from the start: {'; '.join(notes)}"
     for n, path in chain:
         if n > 0:
             path.unlink(missing_ok=True)
-    return run_scenario(task.scenario, log_path=log, checkpoint_every_ns=task.checkpoint_every_ns)
+    return run_scenario(task.scenario, log_path=log, checkpoint_every_ns=task.checkpoint_every_ns, overwrite=True)
 
 
 def case_process_main(conn: Connection, task: CaseTask) -> None:
-    """Entry point of a case process: run the case, send the result, exit."""
+    """Entry point of a case process: run the case, send the result, exit.
+
+    It ends with the sweep, however the sweep ends: it lets go of the fork server (which then ends with the
+    sweep process: ``internals.forget_fork_server``) and gets SIGTERM when the server ends, which interrupts
+    its run (the log is finished, a hanging isolated FMU's worker killed); a case whose FMUs run in its own
+    process, where a hanging FMU never lets the run see the interrupt, is killed ``TIMEOUT_GRACE_S`` later
+    by a watchdog thread."""
     os.setpgid(0, 0)
-    die_with_parent(signal.SIGTERM)
+    parent = os.getppid()
+    internals.forget_fork_server()
+    die_with_parent(signal.SIGTERM, parent)
     signal.signal(signal.SIGINT, _interrupt_once)
     signal.signal(signal.SIGTERM, _interrupt_once)
+    if _hosts_fmus(task.scenario):
+        _kill_after_parent(parent, TIMEOUT_GRACE_S)
     try:
         result = run_case(task)
-        conn.send(result)
+        with contextlib.suppress(OSError):  # the sweep has gone: nobody to tell
+            conn.send(result)
     finally:
         conn.close()
+
+
+def _hosts_fmus(scenario: Scenario) -> bool:
+    """True when some FMU of the scenario runs in the case's own process (``isolation = "none"``)."""
+    from ..scenario import effective_isolation
+
+    return any(effective_isolation(i, scenario.simulation.isolation) == "none" for i in scenario.fmus.values())
+
+
+def _kill_after_parent(parent: int, grace_s: float) -> None:
+    """A daemon thread that kills this process ``grace_s`` after its parent ended (the SIGTERM that came
+    then asked the run to finish its log). Only for cases that host FMUs themselves: a second thread makes
+    the execution start its isolated FMUs' workers as fresh interpreters instead of forks."""
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(POLL_S)
+        time.sleep(grace_s)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="end-with-the-sweep", daemon=True).start()
 
 
 # ----------------------------------------------------------------------------------------------- in the parent
