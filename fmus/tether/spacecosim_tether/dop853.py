@@ -194,6 +194,8 @@ class Dop853:
     def _eval(self, t: float, y: list[float]) -> list[float]:
         self.nfev += 1
         f = self.fun(t, y)
+        if type(f) is list:  # already Python numbers (an int mixes with floats exactly as its float would)
+            return f
         return f.tolist() if isinstance(f, np.ndarray) else [float(v) for v in f]
 
     def _initial_step(self) -> float:
