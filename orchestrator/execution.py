@@ -30,6 +30,7 @@ from .algorithms import Algorithm, link_slaves, make_algorithm
 from .build import REPO_ROOT
 from .checkpoint import Checkpoint, scenario_digest
 from .errors import CheckpointError, FmuError, LogWriteError, RunFailed, RunInterrupted
+from .hosting import scenario_hosting
 from .logformat import format_utc
 from .manipulators import Manipulator, ScheduledEvents, TriggeredEvents
 from .observers import (
@@ -228,10 +229,7 @@ class Execution:
         # the summary first: it reads the last outputs, and if that fails the log must say so, not "completed"
         self.observers += [SummaryObserver(self.summary, self.slaves), ProgressBar(scenario, progress)]
         resources.callback(_shutdown, self.slaves)
-        for name, instance in scenario.fmus.items():
-            self.slaves[name] = (make_slave(instance, sim, should_stop) if slave_factory is None
-                                 else slave_factory(instance))
-            self.slaves[name].instantiate()
+        self._start_slaves(slave_factory, should_stop)
         stop_s = None if sim.stop_ns is None else sim.stop_ns / NS_PER_S
         for name, instance in scenario.fmus.items():
             self.slaves[name].initialize(instance.parameters, sim.start_ns / NS_PER_S, stop_s)
@@ -272,6 +270,23 @@ class Execution:
         for observer in self.observers:
             observer.simulation_initialized(self.k, self.t_ns)
         self.summary.setup_time_s = time.perf_counter() - self.wall_start
+
+    def _start_slaves(self, slave_factory: SlaveFactory | None, should_stop: Callable[[], bool]) -> None:
+        """Create and instantiate every slave (``self.slaves`` in scenario order), hosted as
+        ``orchestrator.hosting`` plans: the workers first, so that they are forked before an FMU is loaded into
+        this process (a fork after that starts a fresh interpreter instead, orchestrator/slaves/isolated.py)."""
+        fmus = self.scenario.fmus
+        if slave_factory is not None:
+            for name, instance in fmus.items():
+                self.slaves[name] = slave_factory(instance)
+                self.slaves[name].instantiate()
+            return
+        plan = scenario_hosting(self.scenario)
+        self.slaves.update(dict.fromkeys(fmus))  # scenario order, whatever order they start in
+        for name in sorted(fmus, key=lambda n: not plan[n].in_worker):
+            self.summary.fmus[name]["hosting"] = plan[name].isolation
+            self.slaves[name] = make_slave(fmus[name], self.scenario.simulation, should_stop, plan[name])
+            self.slaves[name].instantiate()
 
     # ------------------------------------------------------------------ checkpoints
     def _check_serializable(self) -> None:
@@ -449,5 +464,7 @@ class Execution:
 def _shutdown(slaves: dict[str, Slave]) -> None:
     """Terminate and free every slave; one failing does not keep the others from being freed."""
     for slave in slaves.values():
+        if slave is None:  # set-up failed before this one was created
+            continue
         with contextlib.suppress(Exception):  # the run's own error (if any) is what the user must see
             slave.shutdown()

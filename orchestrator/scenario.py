@@ -67,8 +67,9 @@ NAME_MAX_BYTES = 255 - len("-20100301T000000-9999.mcap")
 CHUNK_SIZE_BYTES = (1024, 64 * 1024 * 1024)  # the MCAP writer reserves a chunk's buffer at once
 EPOCH_PARAMETER = "epoch_utc"  # set from [simulation] epoch when an FMU declares it
 Value = float | int | bool | str
-ISOLATIONS = ("process", "none")  # an FMU in a worker process of its own, or in the master's (docs/orchestrator.md)
-DEFAULT_ISOLATION = "process"
+HOSTINGS = ("process", "none")  # an FMU in a worker process of its own, or in the master's (docs/orchestrator.md)
+ISOLATIONS = ("auto", *HOSTINGS)  # [simulation] isolation: "auto" chooses per FMU (orchestrator/hosting.py)
+DEFAULT_ISOLATION = "auto"
 
 SIMULATION_KEYS = {"name", "epoch", "start", "stop", "stop_when", "step", "algorithm", "description", "on_nonfinite",
                    "step_control", "event_tolerance", "isolation", "step_timeout"}
@@ -141,7 +142,7 @@ class FmuInstance:
     model: FmuModel
     step_multiple: int
     parameters: Mapping[str, Value]
-    isolation: str | None = None  # "process" | "none"; None: the run's ([simulation] isolation)
+    isolation: str | None = None  # "process" | "none" (HOSTINGS); None: the run's policy ([simulation] isolation)
     python: str | None = None  # the worker's interpreter (absolute path); None: the master's
     step_timeout_s: float | None = None  # wall time one FMI call may take [s]; None: the run's
 
@@ -233,7 +234,7 @@ class Simulation:
     on_nonfinite: str = "warn"  # warn | stop | ignore (a NaN or infinite output)
     step_control: StepControl | None = None  # [simulation.step_control]: adaptive steps (orchestrator.stepcontrol)
     event_tolerance_ns: int | None = None  # stop_when located by bisection to this (needs FMU state)
-    isolation: str = DEFAULT_ISOLATION  # for every FMU that does not say otherwise
+    isolation: str = DEFAULT_ISOLATION  # "auto" | "process" | "none": for every FMU that does not say otherwise
     step_timeout_s: float | None = None  # wall time one FMI call may take [s]; None: no limit
 
     @property
@@ -484,7 +485,7 @@ class _Checker:
             description = ""
         if epoch is not None:
             self.log_time_range(epoch, start_ns, stop_ns, step_ns)
-        isolation = self.isolation(table.get("isolation", DEFAULT_ISOLATION), "simulation.isolation")
+        isolation = self.isolation(table.get("isolation", DEFAULT_ISOLATION), "simulation.isolation", ISOLATIONS)
         step_timeout_s = self.step_timeout(table.get("step_timeout"), "simulation.step_timeout")
         self.start_ns, self.stop_ns, self.step_ns = start_ns, stop_ns, step_ns  # also for later checks
         if None in (name, epoch, start_ns, step_ns):
@@ -569,10 +570,10 @@ class _Checker:
         return value
 
     # -- isolation (simulation and fmus)
-    def isolation(self, value: Any, key: str) -> str | None:
-        if value is None or value in ISOLATIONS:
+    def isolation(self, value: Any, key: str, known: Sequence[str] = HOSTINGS) -> str | None:
+        if value is None or (isinstance(value, str) and value in known):
             return value
-        self.problem(key, f"must be one of {', '.join(repr(i) for i in ISOLATIONS)}, got {show(value)}")
+        self.problem(key, f"must be one of {', '.join(repr(i) for i in known)}, got {show(value)}")
         return None
 
     def step_timeout(self, value: Any, key: str) -> float | None:
@@ -1058,7 +1059,8 @@ def _with_epoch(instance: FmuInstance, epoch: datetime) -> FmuInstance:
 
 
 def effective_isolation(instance: FmuInstance, run_isolation: str) -> str:
-    """How an FMU is hosted: its own ``isolation``, else "process" when it names an interpreter, else the run's."""
+    """An FMU's own ``isolation``, else "process" when it names an interpreter, else the run's policy ("auto" is
+    decided per FMU by orchestrator/hosting.py, which never puts an FMU with a ``step_timeout`` in the master)."""
     return instance.isolation or ("process" if instance.python else run_isolation)
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 from ..checkpoint import Checkpoint, find_checkpoint, require_serializable, scenario_digest
 from ..errors import CheckpointError, LogWriteError, RunFailed, RunInterrupted, ScenarioError
 from ..execution import run_scenario
+from ..hosting import scenario_hosting
 from ..logfile import os_error_text
 from ..outcome import RunSummary
 from ..outputs import run_output_problems
@@ -213,6 +214,8 @@ def validate_command(args: argparse.Namespace) -> int:
     print(f"{args.scenario}: valid — {len(scenario.fmus)} FMU(s), {len(scenario.connections)} connection(s), "
           f"{len(scenario.events)} event(s); step {sim.step_s:g} s, stop {stop}"
           + (f", stop when {sim.stop_when}" if sim.stop_when else "") + f", {sim.algorithm}")
+    for name, hosting in scenario_hosting(scenario).items():  # docs/orchestrator.md, "Hosting"
+        print(f"  {name}: {hosting.describe()}")
     control = sim.step_control
     if control is not None:
         measured = ", ".join(control.signals) or "the connected outputs"

@@ -5,12 +5,13 @@ co-simulation FMU in this process through fmpy, ``Fmu3Slave`` (``fmu3``) an FMI 
 chooses by the model description's FMI version); ``IsolatedSlave`` (``isolated``) hosts either in a worker
 process of its own (``worker``, over the channel of ``transport``); ``MockSlave`` (``mock``) is a pure-Python
 model whose outputs are functions of its inputs and time, for testing algorithms and observers without building
-an FMU. ``make_slave`` chooses as the scenario says.
+an FMU. ``make_slave`` hosts an FMU as ``orchestrator.hosting`` decides.
 """
 
 from collections.abc import Callable
 
-from ..scenario import FmuInstance, FmuModel, Simulation, effective_isolation
+from ..hosting import Hosting, note_hosted, plan_hosting
+from ..scenario import FmuInstance, FmuModel, Simulation
 from .base import Port, Slave, port_values, ports_by_kind
 from .fmu import FmuSlave
 from .fmu3 import Fmu3Slave
@@ -29,16 +30,20 @@ def in_process_slave(instance: FmuInstance) -> Slave:
     return fmu_slave_class(instance.model)(instance)
 
 
-def make_slave(instance: FmuInstance, simulation: Simulation,
-               should_stop: Callable[[], bool] | None = None) -> Slave:
-    """The slave hosting ``instance``: in a worker process (``isolation = "process"``, with its ``python`` and
-    ``step_timeout``) or in this one (``"none"``). ``should_stop`` is polled while waiting for a worker (the
+def make_slave(instance: FmuInstance, simulation: Simulation, should_stop: Callable[[], bool] | None = None,
+               hosting: Hosting | None = None) -> Slave:
+    """The slave hosting ``instance`` as ``hosting`` says (default: the plan of ``instance`` alone,
+    ``orchestrator.hosting.plan_hosting``; a run passes the plan of its whole scenario): in a worker process, with
+    its ``python`` and ``step_timeout``, or in this one. ``should_stop`` is polled while waiting for a worker (the
     master's Ctrl-C/SIGTERM flag): when it turns true the wait raises ``KeyboardInterrupt``. The same for FMI 2.0
     and FMI 3.0 FMUs (a worker hosts either with the slave this process would: ``fmu_slave_class``)."""
-    if effective_isolation(instance, simulation.isolation) == "none":
+    if hosting is None:
+        hosting = plan_hosting(simulation, {instance.name: instance})[instance.name]
+    if not hosting.in_worker:
+        note_hosted(hosting)
         return in_process_slave(instance)
-    timeout_s = instance.step_timeout_s if instance.step_timeout_s is not None else simulation.step_timeout_s
-    return IsolatedSlave(instance, python=instance.python, step_timeout_s=timeout_s, should_stop=should_stop)
+    return IsolatedSlave(instance, python=hosting.python, step_timeout_s=hosting.step_timeout_s,
+                         should_stop=should_stop)
 
 
 __all__ = ["Fmu3Slave", "FmuSlave", "IsolatedSlave", "MockSlave", "MockVariable", "Port", "Slave",

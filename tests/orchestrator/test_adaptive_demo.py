@@ -103,14 +103,17 @@ def test_the_adaptive_demo_results_are_unchanged(adaptive):
     assert not changed, f"outputs changed (pinned, now): {changed}"
 
 
-def test_the_adaptive_demo_gives_the_same_numbers_with_its_fmus_in_the_master(tmp_path, built_fmu):
-    """With rollback the isolated workers save on the step's write and the states stay in the workers; in the
-    master's process (isolation = "none") the same accepted steps, rejections and values, to the bit."""
+def test_the_adaptive_demo_gives_the_same_numbers_with_its_fmus_in_workers(tmp_path, built_fmu, adaptive):
+    """The default hosting ("auto") runs these built-in FMUs in the master's process; in workers (isolation =
+    "process": with rollback each worker saves on the step's write and the states stay in it) the same accepted
+    steps, rejections and values, to the bit."""
+    assert {fmu["hosting"] for fmu in adaptive["fmus"].values()} == {"none"}
     for name in ("tether", "tps", "radiation"):
         built_fmu(name)
     summary_file = tmp_path / "summary.json"
     done = run_cli("run", REPO_ROOT / PINNED["scenario"], "--no-record", "-q", "--summary-json", summary_file,
-                   "--set", "simulation.isolation=none")
+                   "--set", "simulation.isolation=process")
     assert done.returncode == 0, done.stderr
-    inline = json.loads(summary_file.read_text())
-    test_the_adaptive_demo_results_are_unchanged(inline)
+    isolated = json.loads(summary_file.read_text())
+    assert {fmu["hosting"] for fmu in isolated["fmus"].values()} == {"process"}
+    test_the_adaptive_demo_results_are_unchanged(isolated)

@@ -1,6 +1,9 @@
 """FMUs in worker processes (``isolation = "process"``): faults end with a named error and a finished log, the
 results are bit-identical to hosting the FMUs in the master, and workers never outlive the master.
 
+The linear and native test FMUs are given by path, so the default policy (``isolation = "auto"``,
+orchestrator/hosting.py) hosts them in workers as ``"process"`` does: the fault tests run with the default.
+
 The faults are real: the linear test FMU (tests/fixtures/fmus/sc_test_linear.py) reads address 0, calls
 ``os._exit(7)`` or sleeps forever on request, the native C FMU (tests/fixtures/native_linear) never returns
 from fmi2DoStep; a worker is SIGKILLed from outside, the master is SIGKILLed. Every log is read back with the
@@ -27,7 +30,8 @@ from mcap.reader import make_reader
 
 from orchestrator.errors import FmuError, FmuProcessError, RunFailed, ScenarioError
 from orchestrator.execution import run_scenario
-from orchestrator.scenario import DEFAULT_ISOLATION, ISOLATIONS, load_scenario
+from orchestrator.hosting import scenario_hosting
+from orchestrator.scenario import DEFAULT_ISOLATION, HOSTINGS, ISOLATIONS, load_scenario
 from orchestrator.slaves import IsolatedSlave
 
 PINNED = json.loads((Path(__file__).resolve().parents[1] / "fixtures" / "pinned" / "summaries.json").read_text())
@@ -202,7 +206,7 @@ def test_an_fmu_error_in_a_worker_reads_as_in_the_master(oscillator, tmp_path):
     """An FMI Error status is an FmuError with the FMU's own log, the same message whichever the hosting."""
     path = _scenario(oscillator, a="fail_raise_at_s = 0.5")
     messages = {}
-    for isolation in ISOLATIONS:
+    for isolation in HOSTINGS:
         done = run_cli("run", path, "--no-record", "-q", "--set", f"simulation.isolation={isolation}",
                        timeout_s=120)
         assert done.returncode == 1
@@ -219,7 +223,7 @@ def test_an_fmu_error_in_a_worker_reads_as_in_the_master(oscillator, tmp_path):
 def test_isolated_and_inline_runs_give_the_same_numbers_bit_for_bit(oscillator, tmp_path, algorithm, multiple_b):
     path = oscillator(stop=1.2, step=0.01, algorithm=algorithm, multiple_b=multiple_b)
     runs = {}
-    for isolation in ISOLATIONS:
+    for isolation in HOSTINGS:
         summary = run_scenario(load_scenario(path, {"simulation.isolation": isolation}),
                                log_path=tmp_path / f"{isolation}.mcap")
         runs[isolation] = (summary.outputs, [m for t, _, m in read_log_messages(summary.log_path) if t != "/events"])
@@ -255,11 +259,13 @@ def _native_alone(native_fmu, tmp_path) -> Path:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("isolation", [i for i in ISOLATIONS if i != DEFAULT_ISOLATION])
+@pytest.mark.parametrize("isolation", ["process"])
 @pytest.mark.parametrize("case", sorted(PINNED))
 def test_the_shipped_scenarios_give_the_pinned_results_with_the_other_isolation(case, isolation, tmp_path,
                                                                                  built_fmu):
-    """tests/orchestrator/test_pinned_results.py checks the default hosting; this one the other, bit for bit."""
+    """tests/orchestrator/test_pinned_results.py checks the default hosting, which puts the shipped scenarios'
+    built-in FMUs in the master (``"auto"``, as ``"none"`` would: tests/orchestrator/test_hosting.py); this one
+    hosts them in workers, bit for bit."""
     for name in ("tether", "tps", "radiation", "helio"):
         built_fmu(name)
     pinned = PINNED[case]
@@ -361,7 +367,7 @@ def test_isolation_keys_are_validated_with_file_and_key(oscillator, tmp_path):
     found = {(p.key, p.message) for p in caught.value.problems}
     assert all(p.file == str(path) for p in caught.value.problems)
     assert found == {
-        ("simulation.isolation", "must be one of 'process', 'none', got 'thread'"),
+        ("simulation.isolation", "must be one of 'auto', 'process', 'none', got 'thread'"),
         ("simulation.step_timeout", "must be a positive number of seconds, got -1"),
         ("fmus.a.python", "no executable Python interpreter at 'no/such/python'"),
         ("fmus.a.step_timeout", "needs isolation = \"process\" (an FMU in the master's process cannot be stopped)"),
@@ -374,8 +380,9 @@ def test_a_run_timeout_with_fmus_in_the_master_is_a_problem(oscillator):
     path.write_text(path.read_text().replace("[simulation]\n", '[simulation]\nstep_timeout = 5\n', 1))
     with pytest.raises(ScenarioError, match=r"simulation.step_timeout: needs isolation = \"process\" .*: a, b"):
         load_scenario(path, {"simulation.isolation": "none"})
-    scenario = load_scenario(path)  # the default hosting can stop them
+    scenario = load_scenario(path)  # the default hosting can stop them: it puts them in workers
     assert scenario.simulation.step_timeout_s == 5.0 and scenario.simulation.isolation == DEFAULT_ISOLATION
+    assert all(hosting.in_worker for hosting in scenario_hosting(scenario).values())
 
 
 def test_a_per_fmu_isolation_overrides_the_runs(oscillator):
@@ -452,7 +459,7 @@ def test_isolated_fmi3_fmus_give_the_inline_numbers_bit_for_bit(oscillator, nati
         path.write_text(path.read_text().replace("[fmus.a]\n", "[simulation.step_control]\ntolerance = 1e-5\n\n"
                                                  "[fmus.a]\n", 1))
     runs = {}
-    for isolation in ISOLATIONS:
+    for isolation in HOSTINGS:
         summary = run_scenario(load_scenario(path, {"simulation.isolation": isolation}),
                                log_path=tmp_path / f"{isolation}.mcap")
         assert summary.status == "completed"
@@ -468,7 +475,8 @@ def test_isolated_fmi3_fmus_give_the_inline_numbers_bit_for_bit(oscillator, nati
 def test_an_isolated_fmi3_build_gives_the_inline_numbers_bit_for_bit(tmp_path, linear_fmu, algorithm):
     """tps@fmi3 (pythonfmu3) coupled both ways to the FMI 2.0 linear FMU: an entry-like altitude and speed from
     the linear FMU's decaying state, its heat flux back into the linear FMU's input. In subprocesses (a built
-    physics FMU never loads in pytest); every recorded value compared."""
+    physics FMU never loads in pytest); every recorded value compared. The default policy ("auto") hosts the two
+    apart, tps in the master and the linear FMU (given by path) in a worker: the same numbers again."""
     path = tmp_path / "tps3.toml"
     path.write_text(f"""\
 [simulation]
@@ -511,8 +519,10 @@ signals = ["*"]
         assert done.returncode == 0, done.stderr
         summary = json.loads(summary_file.read_text())
         assert summary["fmus"]["tps"]["path"].endswith("fmi3/tps.fmu")
+        expected = {"auto": ("none", "process")}.get(isolation, (isolation, isolation))
+        assert (summary["fmus"]["tps"]["hosting"], summary["fmus"]["lin"]["hosting"]) == expected
         runs[isolation] = (summary["outputs"], [m for t, _, m in read_log_messages(log) if t != "/events"])
-    assert runs["process"] == runs["none"]
+    assert runs["process"] == runs["none"] == runs["auto"]
     assert runs["process"][0]["tps.peak_heat_flux_W_per_m2"] > 0 and runs["process"][0]["lin.y"] != math.exp(-1.5)
 
 
@@ -563,7 +573,7 @@ def test_an_isolated_fmi3_slave_names_the_fmi3_calls_when_its_worker_dies(native
     assert (error.fmu, error.call, error.time_s) == ("n", "fmi3DoStep", 0.1)
     assert "its worker process was killed by SIGKILL" in str(error)
     errors = {}
-    for isolation in ISOLATIONS:
+    for isolation in HOSTINGS:
         path = _native_alone(native_fmu3, tmp_path)
         path.write_text(path.read_text() + "[fmus.n.parameters]\nfail_error_at_s = 0.5\n")
         with pytest.raises(RunFailed) as failed:

@@ -1,0 +1,174 @@
+"""The default hosting policy ``isolation = "auto"`` (orchestrator/hosting.py): the project's built-in FMUs in the
+master, every FMU from outside the project, or that needs a worker's powers, in a worker.
+
+The plans are computed from loaded scenarios (validation reads model descriptions only: no FMU is loaded in the
+pytest process); what a plan makes of a slave is checked with ``make_slave`` on the linear test FMU, and the
+one test that loads built-in FMUs runs in a subprocess (built physics FMUs never load in pytest,
+tests/helpers.py). The fault containment of FMUs in workers is tests/orchestrator/test_isolation.py's.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from helpers import REPO_ROOT, run_python
+
+from orchestrator.cli import main
+from orchestrator.hosting import plan_hosting, scenario_hosting
+from orchestrator.scenario import DEFAULT_ISOLATION, load_scenario
+from orchestrator.slaves import FmuSlave, IsolatedSlave, make_slave
+from orchestrator.ssp import export_ssp
+from orchestrator.ssp_import import load_ssp
+
+SHIPPED = sorted((REPO_ROOT / "scenarios").glob("*.toml"))
+TWO = """\
+[simulation]
+name = "two"
+stop = 10.0
+step = 1.0
+{simulation}
+
+[fmus.first]
+fmu = "{first}"
+{first_keys}
+
+[fmus.second]
+fmu = "{second}"
+{second_keys}
+"""
+
+
+def _two(tmp_path: Path, first: str, second: str, *, simulation: str = "", first_keys: str = "",
+         second_keys: str = "") -> Path:
+    path = tmp_path / "two.toml"
+    path.write_text(TWO.format(first=first, second=second, simulation=simulation, first_keys=first_keys,
+                               second_keys=second_keys))
+    return path
+
+
+def _where(scenario, **kwargs) -> dict[str, str]:
+    return {name: hosting.isolation for name, hosting in plan_hosting(scenario.simulation, scenario.fmus,
+                                                                       **kwargs).items()}
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_the_shipped_scenarios_run_their_built_in_fmus_in_the_master_by_default(path, built_fmu):
+    for name in ("tether", "tps", "radiation", "helio"):
+        built_fmu(name)
+    scenario = load_scenario(path)
+    assert scenario.simulation.isolation == DEFAULT_ISOLATION == "auto"
+    plan = scenario_hosting(scenario)
+    assert set(plan) == set(scenario.fmus) and {h.isolation for h in plan.values()} == {"none"}
+    assert all(h.reason.startswith(f"built-in FMU '{h.builtin}'") for h in plan.values())
+
+
+def test_an_fmu_given_by_path_is_in_a_worker(tmp_path, linear_fmu, built_fmu):
+    built_fmu("tps")
+    scenario = load_scenario(_two(tmp_path, "tps", str(linear_fmu)))
+    plan = scenario_hosting(scenario)
+    assert (plan["first"].isolation, plan["second"].isolation) == ("none", "process")
+    assert plan["second"].reason.startswith("given by path")
+    assert plan["second"].builtin is None
+    # a built-in FMU's own build named by its path is an FMU given by path: the policy trusts names, not files
+    by_path = load_scenario(_two(tmp_path, str(built_fmu("tps")), str(linear_fmu)))
+    assert _where(by_path) == {"first": "process", "second": "process"}
+
+
+def test_step_timeout_python_and_an_fmus_own_isolation_put_it_in_a_worker(tmp_path, built_fmu):
+    for name in ("tps", "radiation"):
+        built_fmu(name)
+    run_limit = load_scenario(_two(tmp_path, "tps", "radiation", simulation="step_timeout = 30"))
+    assert _where(run_limit) == {"first": "process", "second": "process"}
+    assert all(h.step_timeout_s == 30.0 and "only a worker can be stopped in time" in h.reason
+               for h in scenario_hosting(run_limit).values())
+    own_limit = load_scenario(_two(tmp_path, "tps", "radiation", second_keys="step_timeout = 5"))
+    assert _where(own_limit) == {"first": "none", "second": "process"}
+    assert scenario_hosting(own_limit)["second"].step_timeout_s == 5.0
+    marked = load_scenario(_two(tmp_path, "tps", "radiation", first_keys='isolation = "process"'))
+    assert _where(marked) == {"first": "process", "second": "none"}
+    assert scenario_hosting(marked)["first"].reason == 'fmus.first.isolation = "process"'
+    other = load_scenario(_two(tmp_path, "tps", "radiation", second_keys='python = "python3"'))
+    assert _where(other) == {"first": "none", "second": "process"}
+    assert scenario_hosting(other)["second"].python is not None
+
+
+def test_the_runs_isolation_overrides_the_policy_and_an_fmus_own_overrides_the_run(tmp_path, linear_fmu, built_fmu):
+    built_fmu("tps")
+    path = _two(tmp_path, "tps", str(linear_fmu))
+    assert _where(load_scenario(path, {"simulation.isolation": "process"})) == {"first": "process",
+                                                                                "second": "process"}
+    assert _where(load_scenario(path, {"simulation.isolation": "none"})) == {"first": "none", "second": "none"}
+    inline = load_scenario(_two(tmp_path, "tps", str(linear_fmu), second_keys='isolation = "none"'))
+    assert _where(inline) == {"first": "none", "second": "none"}
+
+
+@pytest.mark.parametrize("second", ["tps", "tps@fmi2"])
+def test_a_second_instance_of_a_built_in_fmu_is_in_a_worker(tmp_path, built_fmu, second):
+    """Until the built-in FMUs are re-entrant (two instances, load–free–load in one interpreter), only one
+    instance of each is hosted in the master; "tps@fmi2" is the same FMU as "tps"."""
+    built_fmu("tps")
+    scenario = load_scenario(_two(tmp_path, "tps", second))
+    assert _where(scenario) == {"first": "none", "second": "process"}
+    assert "another instance of built-in FMU 'tps' is in the master" in scenario_hosting(scenario)["second"].reason
+    first_isolated = load_scenario(_two(tmp_path, "tps", second, first_keys='isolation = "process"'))
+    assert _where(first_isolated) == {"first": "process", "second": "none"}  # then the second is the only one
+    assert _where(scenario, hosted_here={"tps"}) == {"first": "process", "second": "process"}
+    assert "was hosted in this process before" in plan_hosting(scenario.simulation, scenario.fmus,
+                                                               hosted_here={"tps"})["first"].reason
+
+
+def test_the_fmus_of_an_ssp_package_are_in_workers(tmp_path, built_fmu):
+    """An SSP package's FMUs come from outside the scenario (its resources), even the built-in FMUs' builds."""
+    for name in ("tether", "tps", "radiation"):
+        built_fmu(name)
+    package = export_ssp(load_scenario(REPO_ROOT / "scenarios" / "rlv_release_entry.toml"), tmp_path / "demo.ssp")
+    scenario, _ = load_ssp(package.path)
+    plan = scenario_hosting(scenario)
+    assert len(plan) == 3 and {h.isolation for h in plan.values()} == {"process"}
+    assert all(h.reason.startswith("given by path") for h in plan.values())
+
+
+def test_make_slave_hosts_as_the_plan_says(tmp_path, linear_fmu):
+    scenario = load_scenario(_two(tmp_path, str(linear_fmu), str(linear_fmu), second_keys='isolation = "none"'))
+    plan = scenario_hosting(scenario)
+    slaves = {name: make_slave(scenario.fmus[name], scenario.simulation, hosting=plan[name]) for name in plan}
+    try:
+        assert type(slaves["first"]) is IsolatedSlave and type(slaves["second"]) is FmuSlave
+        alone = make_slave(scenario.fmus["first"], scenario.simulation)  # no plan: that of the FMU alone
+        alone.close()
+        assert type(alone) is IsolatedSlave
+    finally:
+        for slave in slaves.values():
+            slave.close()
+
+
+def test_validate_prints_how_each_fmu_is_hosted_and_why(tmp_path, linear_fmu, built_fmu, capsys):
+    built_fmu("tps")
+    path = _two(tmp_path, "tps", str(linear_fmu))
+    assert main(["validate", str(path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith(f"{path}: valid — 2 FMU(s)")
+    assert lines[1] == ("  first: in the master (built-in FMU 'tps': the project's own Python code, its failures "
+                        "are FMI errors)")
+    assert lines[2] == ("  second: in a worker (given by path: an FMU from outside the project, possibly native "
+                        "code, is contained)")
+
+
+def test_a_built_in_fmu_hosted_before_in_this_process_goes_to_a_worker_with_the_same_numbers(tmp_path):
+    """Two runs of one scenario in one process (the Python API): the first hosts the tether FMU in the master,
+    the second, which would load it again there, in a worker; the summaries record it, the outputs are equal."""
+    done = run_python(f"""
+        import json
+        from orchestrator.execution import run_scenario
+        from orchestrator.scenario import load_scenario
+
+        scenario = load_scenario({str(REPO_ROOT / "scenarios" / "table1_case.toml")!r})
+        runs = [run_scenario(scenario, record=False) for _ in range(2)]
+        print(json.dumps([[run.fmus["tether"]["hosting"], run.outputs] for run in runs]))
+    """, timeout_s=300)
+    assert done.returncode == 0, done.stderr
+    (first, outputs_first), (second, outputs_second) = json.loads(done.stdout.splitlines()[-1])
+    assert (first, second) == ("none", "process")
+    assert outputs_first == outputs_second
