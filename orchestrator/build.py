@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import importlib.util
+import marshal
 import os
 import re
 import shutil
@@ -40,7 +42,7 @@ from .units import BASE_UNITS, SiUnit, si_unit
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 FMU_SOURCES = REPO_ROOT / "fmus"
-BUILD_FORMAT = "units-2+imports"  # what the build adds to pythonfmu's output (in the digest: a change rebuilds)
+BUILD_FORMAT = "units-2+imports+bytecode-1"  # what the build adds to pythonfmu output (in the digest: a change rebuilds)
 UNIT_IN_DESCRIPTION = re.compile(r"\[([^\[\]]+)\]\s*$")
 PYPROJECT = REPO_ROOT / "pyproject.toml"
 BUNDLED_BY_PYTHONFMU = {"pythonfmu", "pythonfmu3"}  # pythonfmu(3) copies itself into every FMU's resources/
@@ -81,11 +83,11 @@ class FmuSource:
 
     def digest(self) -> str:
         """SHA-256 over the sources (paths and bytes), the versions of the tools that package them, the build's own
-        format, its pythonfmu options and the project's dependency pins (which ``resources/requirements.txt``
-        copies)."""
+        format, the interpreter whose bytecode it bundles, its pythonfmu options and the project's dependency
+        pins (which ``resources/requirements.txt`` copies)."""
         tools = metadata.version("pythonfmu") + (f"+pythonfmu3-{metadata.version('pythonfmu3')}" if self.fmi == 3
                                                  else "")
-        sha = hashlib.sha256(tools.encode() + BUILD_FORMAT.encode())
+        sha = hashlib.sha256(tools.encode() + BUILD_FORMAT.encode() + str(sys.implementation.cache_tag).encode())
         for option in self.options:
             sha.update(f"--{option}".encode())
         sha.update("\n".join(project_dependencies()).encode())
@@ -219,6 +221,7 @@ def build_fmu(source: FmuSource, target: Path | None = None, force: bool = False
             raise BuildError(f"FMU '{source.name}': {tool} build failed:\n{done.stdout}{done.stderr}")
         write_units(staged)
         write_requirements(staged, required)
+        write_bytecode(staged)
         os.replace(staged, target)  # atomic: a reader never sees a half-written FMU
     stamp.write_text(digest + "\n")
     return BuildResult(source.name, target, rebuilt=True)
@@ -260,6 +263,36 @@ def write_requirements(fmu_path: Path, lines: list[str]) -> None:
             + "".join(f"{line}\n" for line in lines))
     with zipfile.ZipFile(fmu_path, "a", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr(REQUIREMENTS_ENTRY, text)
+
+
+def write_bytecode(fmu_path: Path) -> None:
+    """Add the compiled bytecode of the FMU's own Python modules in ``resources/`` for this interpreter
+    (``__pycache__/<module>.<cache tag>.pyc``, PEP 3147), checked against its source by hash (PEP 552): a host
+    unzips an FMU afresh for every instance, so without it the interpreter compiles the FMU's modules at every
+    instantiation (20–40 ms an FMU; a sweep's case pays it for each of its FMUs). Another Python version
+    ignores them; an edited source makes Python compile it again (the hash no longer matches). Not for the
+    copy of pythonfmu that pythonfmu bundles: a host with pythonfmu installed imports its own."""
+    tag = sys.implementation.cache_tag
+    if tag is None:  # an interpreter that caches no bytecode
+        return
+    with zipfile.ZipFile(fmu_path) as archive:
+        sources = {info.filename: archive.read(info) for info in archive.infolist()
+                   if info.filename.startswith("resources/") and info.filename.endswith(".py")
+                   and info.filename.split("/")[1] not in BUNDLED_BY_PYTHONFMU}
+    compiled = {}
+    for name, source in sources.items():
+        try:
+            code = compile(source, name, "exec", dont_inherit=True)
+        except SyntaxError:  # not a module this interpreter can import: it reports that itself when it tries
+            continue
+        folder, _, file = name.rpartition("/")
+        pyc = f"{folder}/__pycache__/{file[:-3]}.{tag}.pyc"
+        # magic, flags (hash-based, checked), the source's hash, the marshalled code (importlib's layout)
+        compiled[pyc] = (importlib.util.MAGIC_NUMBER + (0b11).to_bytes(4, "little")
+                         + importlib.util.source_hash(source) + marshal.dumps(code))
+    with zipfile.ZipFile(fmu_path, "a", zipfile.ZIP_DEFLATED) as archive:
+        for name, data in compiled.items():
+            archive.writestr(name, data)
 
 
 _ORDER = ["ModelExchange", "CoSimulation", "ScheduledExecution", "UnitDefinitions", "TypeDefinitions",

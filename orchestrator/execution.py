@@ -22,6 +22,7 @@ import threading
 import time
 from collections.abc import Callable
 from datetime import UTC, datetime
+from functools import cache
 from importlib import metadata
 from pathlib import Path
 
@@ -79,6 +80,21 @@ def git_revision() -> str:
         return "unknown"
 
 
+@cache
+def software_versions() -> dict[str, str]:
+    """What this process runs: the versions of spacecosim, fmpy, pythonfmu and Python, the git revision and the
+    host, for every run's log (docs/logs.md). Found once per process, when its code is loaded (a sweep's fork
+    server finds them for all its cases, orchestrator/sweep/warmup.py: a case does not start git)."""
+    return {
+        "package_version": metadata.version("spacecosim"),
+        "fmpy_version": metadata.version("fmpy"),
+        "pythonfmu_version": metadata.version("pythonfmu"),
+        "python_version": platform.python_version(),
+        "git_revision": git_revision(),
+        "host": platform.node(),
+    }
+
+
 class _StopRequests:
     """Ctrl-C and SIGTERM during a run set a flag that the loop reads after each step.
 
@@ -122,13 +138,8 @@ def _write_run_metadata(recorder: McapRecorder, scenario: Scenario) -> None:
     """The run's metadata records and attachments (layout: orchestrator/logformat.py), with the versions of
     this process and the provenance of its numerics (orchestrator/provenance.py)."""
     recorder.write_run_metadata(scenario, {
-        "package_version": metadata.version("spacecosim"),
-        "fmpy_version": metadata.version("fmpy"),
-        "pythonfmu_version": metadata.version("pythonfmu"),
-        "python_version": platform.python_version(),
-        "git_revision": git_revision(),
+        **software_versions(),
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds").replace("+00:00", "Z"),
-        "host": platform.node(),
     })
     record = provenance.gather()
     recorder.add_metadata(record.record_name, record.to_metadata())

@@ -11,7 +11,12 @@ loudly when the pinned fmpy or Python versions stop providing what is used here.
    script, the dask worker command: about 0.2 s a case) although no target lives there; and the ``daemon`` flag
    of the current process (``_config``), lifted while a case starts because a Dask worker is daemonic and
    multiprocessing refuses children of daemonic processes (a case process is reaped by its own parent thread).
-3. **``os._exit`` at the end of a process that loaded an FMU**: a pythonfmu FMU's shared library stays mapped
+3. **numba's compilation target and cache index** (``numba.core.registry.cpu_target``, ``FunctionCache``'s
+   index): a sweep's fork server initializes the target once and loads every compiled function numba's
+   on-disk cache holds for the functions of its preloaded modules (``initialize_numba``), so that the cases it
+   forks do not each spend 0.4–0.6 s on the target and 0.05 s on the cache at their first compiled call
+   (orchestrator/sweep/warmup.py). numba has no public call for either.
+4. **``os._exit`` at the end of a process that loaded an FMU**: a pythonfmu FMU's shared library stays mapped
    (freeing it would crash a later garbage collection), and its C++ static objects, destroyed after the
    interpreter is finalized, can corrupt the heap at exit ("corrupted double-linked list") after all work is
    done. Such a process flushes its output and ends with ``os._exit``.
@@ -72,7 +77,40 @@ def starting_child_process() -> Iterator[None]:
                 me._config["daemon"] = True
 
 
-# ----------------------------------------------------------------------------------------------- 3. process end
+# ----------------------------------------------------------------------------------------------- 3. numba
+
+
+def initialize_numba() -> int:
+    """If numba is imported: set up its CPU target (its implementation registries), then load into every
+    numba-compiled function of the loaded modules the versions that numba's on-disk cache holds for it, for this
+    CPU and this function's code (what its first call would load; nothing is compiled). The number loaded."""
+    if "numba" not in sys.modules:
+        return 0
+    from numba.core.caching import FunctionCache
+    from numba.core.dispatcher import Dispatcher
+    from numba.core.registry import cpu_target
+
+    cpu_target.target_context.refresh()
+    modules = [m for name, m in list(sys.modules.items()) if m is not None and name.partition(".")[0] != "numba"]
+    functions = {id(f): f for m in modules for f in list(vars(m).values()) if isinstance(f, Dispatcher)}
+    loaded = 0
+    for function in functions.values():
+        try:
+            cache = FunctionCache(function.py_func)
+            index = cache._cache_file._load_index()
+            codegen = function.targetctx.codegen()
+            signatures = [key[0] for key in index if key == cache._index_key(key[0], codegen)]
+        except Exception:  # noqa: BLE001 - a function numba cannot cache, an unreadable index: left to its call
+            continue
+        if signatures:
+            function.enable_caching()
+            for signature in signatures:
+                function.compile(signature)
+                loaded += 1
+    return loaded
+
+
+# ----------------------------------------------------------------------------------------------- 4. process end
 
 _FMUS_LOADED = False
 

@@ -103,6 +103,7 @@ class CaseOutcome:
     outputs: dict[str, Value] = field(default_factory=dict)
     log_path: str = ""
     run_time_s: float = 0.0  # the run's own wall time (set-up and stepping) [s]
+    setup_time_s: float = 0.0  # of it, the FMUs' instantiation and initialization [s]
     wall_time_s: float = 0.0  # the case process' wall time, start to report [s]
     child_time_s: float = 0.0  # in the case process, from its start to its report [s]
     pid: int | None = None
@@ -117,4 +118,5 @@ class CaseOutcome:
     def of_summary(cls, summary: RunSummary, **extra: Any) -> CaseOutcome:
         """The outcome of a case whose run left a summary."""
         return cls(Status(summary.status), summary.message, dict(summary.outputs), summary.log_path or "",
-                   summary.wall_time_s, sim_end_s=summary.sim_end_s, steps=summary.steps, **extra)
+                   summary.wall_time_s, summary.setup_time_s, sim_end_s=summary.sim_end_s, steps=summary.steps,
+                   **extra)

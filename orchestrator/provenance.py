@@ -26,6 +26,7 @@ import importlib.machinery
 import importlib.util
 import os
 import platform
+from functools import cache
 from importlib import metadata
 from pathlib import Path
 
@@ -41,20 +42,29 @@ CPUINFO = Path("/proc/cpuinfo")
 
 
 def gather() -> ProvenanceRecord:
-    """The provenance of the numerics of a run in this process (about 10 ms; call it once per run)."""
-    import numpy  # noqa: F401 - loads numpy's BLAS (the orchestrator imports numpy anyway)
+    """The provenance of the numerics of a run in this process (about 10 ms the first time, then the BLAS
+    libraries' state only: what does not change while a process lives is found once, ``_fixed``)."""
     import threadpoolctl
+
+    return ProvenanceRecord(**_fixed(), threadpools=tuple(threadpoolctl.threadpool_info()),
+                            environment={name: os.environ[name] for name in PROVENANCE_ENVIRONMENT
+                                         if name in os.environ})
+
+
+@cache
+def _fixed() -> dict[str, object]:
+    """The part of the provenance fixed for the life of a process: Python, library versions, CPU, OS (and the
+    BLAS libraries loaded, as the FMUs' processes will load them)."""
+    import numpy  # noqa: F401 - loads numpy's BLAS (the orchestrator imports numpy anyway)
 
     _load_scipy_blas()
     model, flags = _cpu()
     libc, libc_version = platform.libc_ver()
-    return ProvenanceRecord(
-        python=f"{platform.python_implementation()} {platform.python_version()} ({platform.python_compiler()})",
-        numpy_version=_version("numpy"), scipy_version=_version("scipy"),
-        threadpoolctl_version=_version("threadpoolctl"), threadpools=tuple(threadpoolctl.threadpool_info()),
-        cpu_model=model, machine=platform.machine(), cpu_count=os.cpu_count(), cpu_flags=flags,
-        platform=platform.platform(), libc=f"{libc} {libc_version}".strip(),
-        environment={name: os.environ[name] for name in PROVENANCE_ENVIRONMENT if name in os.environ})
+    return {"python": f"{platform.python_implementation()} {platform.python_version()} ({platform.python_compiler()})",
+            "numpy_version": _version("numpy"), "scipy_version": _version("scipy"),
+            "threadpoolctl_version": _version("threadpoolctl"), "cpu_model": model, "machine": platform.machine(),
+            "cpu_count": os.cpu_count(), "cpu_flags": flags, "platform": platform.platform(),
+            "libc": f"{libc} {libc_version}".strip()}
 
 
 def _version(distribution: str) -> str:

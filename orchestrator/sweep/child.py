@@ -3,9 +3,10 @@
 pythonfmu FMUs run inside the host's interpreter and share its ``sys.modules`` (docs/architecture.md), so a
 process that has loaded one FMU is never reused for another case. Starting a fresh interpreter per case costs
 about 0.2 s of imports; instead, a ``multiprocessing`` *forkserver* (one per sweep process or Dask worker)
-imports the orchestrator's heavy modules once (``PRELOAD``: fmpy, mcap, numpy, pythonfmu's runtime — never an
-FMU's own modules) and forks a child per case, which starts in a few milliseconds with those modules ready.
-The server itself never loads an FMU, so every child starts clean.
+imports the heavy modules once (orchestrator/sweep/preload.py: fmpy, mcap, numpy, pythonfmu's runtime, the
+libraries the sweep's FMUs require, numba's compilation target — never an FMU's own modules) and forks a child
+per case, which starts in a few milliseconds with those modules ready. The server itself never loads an FMU,
+so every child starts clean. Its preload is chosen for the first case it serves (one server per process).
 
 ``run_in_child`` starts one case process, waits for its result and reports a process that died without one
 (segfault, ``os._exit``, out of memory) as a ``CaseOutcome`` with status ``died``, as it does a case whose FMU's worker
@@ -38,9 +39,8 @@ from .. import internals
 from ..outcome import CaseOutcome, Status
 from ..processes import die_with_parent
 from ..scenario import Scenario
+from .preload import preload
 
-PRELOAD = ["orchestrator.sweep.child", "orchestrator.execution", "fmpy", "fmpy.fmi2", "mcap.writer", "numpy",
-           "pythonfmu", "pythonfmu.fmi2slave", "scipy.integrate", "scipy.optimize"]
 POLL_S = 0.25  # how often a waiting parent checks whether to stop
 INTERRUPT_GRACE_S = 30.0  # after an interrupt, how long a case may take to finish its log before it is killed
 TIMEOUT_GRACE_S = 10.0  # after its --case-timeout, how long a case may take to finish its log before it is killed
@@ -61,12 +61,13 @@ class CaseTask:
     resume: bool = False  # continue from the last usable checkpoint in the case's logs (with checkpoint_every_ns)
 
 
-def context() -> multiprocessing.context.BaseContext:
-    """The forkserver context with the heavy modules preloaded (created once per process)."""
+def context(scenario: Scenario | None = None) -> multiprocessing.context.BaseContext:
+    """The forkserver context, its preload chosen for ``scenario``'s cases (orchestrator/sweep/preload.py) when
+    it is first asked for: one fork server per process."""
     global _context
     if _context is None:
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(PRELOAD)
+        ctx.set_forkserver_preload(preload(scenario))
         _context = ctx
     return _context
 
@@ -211,7 +212,7 @@ def _kill_after_parent(parent: int, grace_s: float) -> None:
 
 
 def _start(task: CaseTask) -> tuple[multiprocessing.Process, Connection]:
-    ctx = context()
+    ctx = context(task.scenario)
     receiver, sender = ctx.Pipe(duplex=False)
     process = ctx.Process(target=case_process_main, args=(sender, task), name=f"case {task.case_id}", daemon=True)
     with internals.starting_child_process():

@@ -216,6 +216,7 @@ def _finish(result: CaseResult, outcome: CaseOutcome, attempt: int) -> None:
     result.outputs = dict(outcome.outputs)
     result.wall_time_s = outcome.wall_time_s
     result.run_time_s = outcome.run_time_s
+    result.setup_time_s = outcome.setup_time_s
     result.log_path = outcome.log_path
     result.attempts = 0 if result.status == Status.PENDING else attempt
     result.pid = outcome.pid

@@ -43,6 +43,7 @@ class CaseResult:
     error: str = ""
     wall_time_s: float = 0.0  # process start to result, as the sweep saw it
     run_time_s: float = 0.0  # the run itself (RunSummary.wall_time_s)
+    setup_time_s: float = 0.0  # of the run: its FMUs' instantiation and initialization (RunSummary.setup_time_s)
     log_path: str = ""
     outputs: dict[str, Value] = field(default_factory=dict)
     attempts: int = 0

@@ -1,0 +1,56 @@
+"""What a sweep's fork server imports before it forks the cases (its *preload*): the work every case would
+otherwise repeat, done once per sweep process or Dask worker.
+
+- ``BASE``: the orchestrator's heavy modules and the third-party ones every FMU of the project uses (fmpy,
+  mcap, numpy, pythonfmu's runtime, scipy's integrators and solvers, threadpoolctl for the log's provenance);
+- the top-level modules of every distribution the sweep's FMUs declare in ``resources/requirements.txt``
+  that is one of the project's own dependencies (pyproject.toml): the helio FMU's ``lamberthub`` (which
+  imports numba, 0.3 s) and ``pyerfa`` (``erfa``). Only names, never an FMU's own modules (those are bundled
+  in each FMU and must be imported from there, docs/architecture.md), and only the project's dependencies:
+  a foreign FMU's other requirements are imported by its case as they would be anywhere;
+- last, ``WARM_UP`` (orchestrator/sweep/warmup.py), which initializes what those imports left lazy (numba's
+  compilation target, 0.4–0.6 s at a process's first compiled call or cache load).
+
+The orchestrator imports no physics package here either: the modules are named by strings, and
+``multiprocessing``'s fork server imports them in its own process.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from collections.abc import Iterable
+from functools import cache
+
+from ..build import _distribution_name, _module_distributions, project_dependencies
+from ..scenario import Scenario
+
+BASE = ("orchestrator.sweep.child", "orchestrator.execution", "fmpy", "fmpy.fmi2", "mcap.writer", "numpy",
+        "pythonfmu", "pythonfmu.fmi2slave", "scipy.integrate", "scipy.optimize", "threadpoolctl")
+WARM_UP = "orchestrator.sweep.warmup"
+REQUIREMENTS = "resources/requirements.txt"
+
+
+def preload(scenario: Scenario | None) -> list[str]:
+    """The fork server's preload for the cases of ``scenario`` (None: ``BASE`` and the warm-up only)."""
+    extra = [] if scenario is None else required_modules(instance.model.path for instance in scenario.fmus.values())
+    covered = [m for m in extra if not any(b == m or b.startswith(f"{m}.") for b in BASE)]
+    return [*BASE, *covered, WARM_UP]
+
+
+def required_modules(fmus: Iterable) -> list[str]:
+    """The top-level modules of the project's dependencies that these FMU files require, sorted."""
+    wanted = {_distribution_name(line) for path in fmus for line in _requirement_lines(str(path))}
+    own = {_distribution_name(requirement) for requirement in project_dependencies()}
+    return sorted({module for module, dists in _module_distributions().items() if not module.startswith("_")
+                   and any(_distribution_name(d) in wanted & own for d in dists)})
+
+
+@cache
+def _requirement_lines(fmu: str) -> tuple[str, ...]:
+    """The requirement lines of an FMU's ``resources/requirements.txt`` (none when it has none or is unreadable)."""
+    try:
+        with zipfile.ZipFile(fmu) as archive:
+            text = archive.read(REQUIREMENTS).decode("utf-8", "replace")
+    except (OSError, KeyError, zipfile.BadZipFile, ValueError):
+        return ()
+    return tuple(line.strip() for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#"))
