@@ -20,10 +20,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 
-from .scenario import Connection
+from .scenario import MAX_SCHEDULE, Connection
 from .slaves import Port, Slave
-
-MAX_SCHEDULE = 100_000
 
 
 class SlaveLinks:

@@ -38,9 +38,9 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 from .errors import BuildError
+from .paths import REPO_ROOT
 from .units import BASE_UNITS, SiUnit, si_unit
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
 FMU_SOURCES = REPO_ROOT / "fmus"
 BUILD_FORMAT = "units-2+imports+bytecode-1"  # what the build adds to pythonfmu output (in the digest: a change rebuilds)
 UNIT_IN_DESCRIPTION = re.compile(r"\[([^\[\]]+)\]\s*$")

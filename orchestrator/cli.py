@@ -3,6 +3,10 @@
 Each orchestrator module that offers a sub-command has a ``register(subparsers)`` function that adds its
 parser and sets ``handler`` (a function ``args -> exit code``). Physics-side tools register through the
 ``spacecosim.commands`` entry-point group, loaded here by name so the orchestrator never imports physics.
+
+Start-up is kept short: a command of the orchestrator's own (``spacecosim validate …``) imports only its module,
+whose handlers import what their work needs (fmpy, numpy, the MCAP writer); ``spacecosim --help`` imports every
+command module (light at import) and reads the entry points, loading none of the tools.
 """
 
 from __future__ import annotations
@@ -13,26 +17,24 @@ import signal
 import sys
 import threading
 from collections.abc import Sequence
-from importlib import metadata
 
-from .errors import SpacecosimError
-from .internals import end_process
-
-# Orchestrator modules with sub-commands, in the order `spacecosim --help` lists them.
-COMMAND_MODULES = [
-    "orchestrator.commands.demo",
-    "orchestrator.commands.run",
-    "orchestrator.commands.build",
-    "orchestrator.commands.sweep",
-    "orchestrator.commands.sensitivity",
-    "orchestrator.commands.table1",
-    "orchestrator.commands.target",
-    "orchestrator.commands.radiation_study",
-    "orchestrator.commands.replay",
-    "orchestrator.commands.export_ssp",
-    "orchestrator.commands.import_ssp",
-    "orchestrator.commands.export_fmu",
-]
+# Orchestrator modules with sub-commands, in the order `spacecosim --help` lists them, with the sub-commands each
+# registers.
+COMMAND_MODULES = {
+    "orchestrator.commands.demo": ("demo",),
+    "orchestrator.commands.run": ("run", "validate"),
+    "orchestrator.commands.build": ("build",),
+    "orchestrator.commands.sweep": ("sweep",),
+    "orchestrator.commands.sensitivity": ("sensitivity",),
+    "orchestrator.commands.table1": ("table1",),
+    "orchestrator.commands.target": ("target",),
+    "orchestrator.commands.radiation_study": ("radiation-study",),
+    "orchestrator.commands.replay": ("replay",),
+    "orchestrator.commands.export_ssp": ("export-ssp",),
+    "orchestrator.commands.import_ssp": ("import-ssp",),
+    "orchestrator.commands.export_fmu": ("export-fmu",),
+}
+MODULE_OF = {command: module for module, commands in COMMAND_MODULES.items() for command in commands}
 
 
 # One-line help of the physics-side tools, for `spacecosim --help` (which does not load them).
@@ -43,7 +45,9 @@ TOOL_HELP = {
 
 
 def make_parser(command: str | None = None) -> argparse.ArgumentParser:
-    """The parser of every sub-command; a physics-side tool is loaded only when ``command`` names it.
+    """The parser of every sub-command; a physics-side tool is loaded only when ``command`` names it, and when
+    ``command`` is one of the orchestrator's own, only its module is imported (the parser then knows only the
+    sub-commands of that module).
 
     Loading a tool imports its physics package into this process, where a pythonfmu FMU loaded later would
     find it in ``sys.modules`` and run it instead of the copy bundled in the FMU (docs/architecture.md): so
@@ -54,8 +58,13 @@ def make_parser(command: str | None = None) -> argparse.ArgumentParser:
         description="FMI co-simulation of spacecraft missions: tether release, radiation, TPS cost.",
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    if command in MODULE_OF:
+        importlib.import_module(MODULE_OF[command]).register(subparsers)
+        return parser
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(subparsers)
+    from importlib import metadata  # the entry points: only when a tool may be named or all are listed
+
     for entry in sorted(metadata.entry_points(group="spacecosim.commands"), key=lambda e: e.name):
         package = entry.value.split(":")[0].split(".")[0]
         if entry.name != command:
@@ -91,6 +100,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if handler is None:
         parser.print_help()
         return 2
+    from .errors import SpacecosimError
+
     try:
         return int(handler(args) or 0)
     except SpacecosimError as exc:
@@ -104,7 +115,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 def entry() -> None:
     """The console script: ``main``, then the end of the process (``internals.end_process``: ``os._exit`` once
     the output is flushed when an FMU was loaded; the MCAP log and every FMU were already closed by then)."""
-    end_process(main())
+    code = main()
+    from .internals import end_process
+
+    end_process(code)
 
 
 if __name__ == "__main__":

@@ -30,12 +30,10 @@ loudly when the pinned fmpy or Python versions stop providing what is used here.
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
-import multiprocessing.spawn
 import os
 import sys
 import threading
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 # ----------------------------------------------------------------------------------------------- 1. fmpy
@@ -48,12 +46,12 @@ def fmpy_functions(fmu: Any) -> Mapping[str, Any]:
 
 # ----------------------------------------------------------------------------------------------- 2. multiprocessing
 
-_get_preparation_data = multiprocessing.spawn.get_preparation_data
-_start_lock = threading.Lock()
+_start_lock = threading.Lock()  # multiprocessing is imported by the first start (a command may never need it)
+_original_preparation_data: Callable[[str], dict[str, Any]] | None = None  # multiprocessing's, while patched
 
 
 def _preparation_data_without_main(name: str) -> dict[str, Any]:
-    data = _get_preparation_data(name)
+    data = _original_preparation_data(name)
     data.pop("init_main_from_name", None)
     data.pop("init_main_from_path", None)
     return data
@@ -63,7 +61,12 @@ def _preparation_data_without_main(name: str) -> dict[str, Any]:
 def starting_child_process() -> Iterator[None]:
     """Around ``Process.start()``: the child does not re-import ``__main__``, and a daemonic parent (a Dask
     worker) may start it. One start at a time (the patch is process-wide)."""
+    import multiprocessing
+    import multiprocessing.spawn
+
+    global _original_preparation_data
     with _start_lock:
+        original = _original_preparation_data = multiprocessing.spawn.get_preparation_data
         me = multiprocessing.current_process()
         daemonic = me._config.get("daemon", False)
         if daemonic:
@@ -72,7 +75,7 @@ def starting_child_process() -> Iterator[None]:
         try:
             yield
         finally:
-            multiprocessing.spawn.get_preparation_data = _get_preparation_data
+            multiprocessing.spawn.get_preparation_data = original
             if daemonic:
                 me._config["daemon"] = True
 

@@ -22,6 +22,7 @@ writes itself (``/events``). docs/orchestrator.md lists what a user gets for eac
 
 from __future__ import annotations
 
+import contextlib
 import fnmatch
 import math
 import os
@@ -33,10 +34,9 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
-from fmpy import read_model_description
-
 from .archives import ArchiveError
 from .archives import verify as verify_archive
+from .build import build_dir
 from .compose import APPENDED_ARRAYS, COMMAND_LINE, Composed, apply_overrides, compose, parse_override
 from .errors import BuildError, Problem, ScenarioError, SpacecosimError
 from .logformat import fmu_topic, reserved_topics
@@ -61,6 +61,7 @@ INTEGER_RANGES = ({"Integer": INT32} | {f"Int{bits}": (-(2 ** (bits - 1)), 2 ** 
                   | {f"UInt{bits}": (0, 2**bits - 1) for bits in _BITS})
 FLOAT32_MAX = 3.4028234663852886e38
 ALGORITHMS = ("jacobi", "gauss-seidel")
+MAX_SCHEDULE = 100_000  # the longest common period of step multiples the algorithms schedule [macro steps]
 # The default log file is "<name>-<YYYYmmddTHHMMSS>[-<n>].mcap" (execution.default_log_path): with a suffix of
 # at most 26 bytes ("-20100301T000000-9999.mcap") a name of this many bytes fits a 255-byte file name.
 NAME_MAX_BYTES = 255 - len("-20100301T000000-9999.mcap")
@@ -285,12 +286,93 @@ class Scenario:
 # ----------------------------------------------------------------------------------------------- reading
 
 
+MODEL_CACHE_SUFFIX = ".model.json"  # beside a built FMU: what read_fmu_model read from it (format below)
+MODEL_CACHE_FORMAT = 1
+
+
 def read_fmu_model(path: Path) -> FmuModel:
     """Read what the orchestrator needs from an FMI 2.0 or 3.0 co-simulation FMU's model description.
 
     FMI 3.0 variables the master cannot exchange (arrays, Binary, Clock) are left out of ``variables`` and
     named in ``unsupported``, so that a scenario using one is told why.
+
+    An FMU in the build folder (``build.build_dir``: the built-in FMUs) is read once: what was read is kept
+    beside it (``<name>.fmu.model.json``, for the file's size and modification time), so that validating a
+    scenario of built-in FMUs needs neither fmpy nor numpy (``spacecosim validate`` in a tenth of a second).
     """
+    path = Path(path)
+    cache = _model_cache_file(path)
+    if cache is not None:
+        model = _cached_model(path, cache)
+        if model is not None:
+            return model
+    model = _read_model_description(path)
+    if cache is not None:
+        _write_model_cache(model, cache)
+    return model
+
+
+def _model_cache_file(path: Path) -> Path | None:
+    """Where the model of an FMU in the build folder is kept; None for any other FMU."""
+    try:
+        folder = build_dir().resolve()
+        resolved = path.resolve()
+    except (OSError, ValueError):
+        return None
+    return resolved.with_name(resolved.name + MODEL_CACHE_SUFFIX) if resolved.is_relative_to(folder) else None
+
+
+def _stamp(path: Path) -> list[int]:
+    status = path.stat()
+    return [status.st_size, status.st_mtime_ns]
+
+
+def _cached_model(path: Path, cache: Path) -> FmuModel | None:
+    """The model kept in ``cache`` if it was read from this very file (same size and time), else None."""
+    import json
+
+    try:
+        data = json.loads(cache.read_text(encoding="utf-8"))
+        if data["format"] != MODEL_CACHE_FORMAT or data["stamp"] != _stamp(path):
+            return None
+        variables = {}
+        for entry in data["variables"]:
+            name, vr, kind, causality, variability, unit, description, start, si, fmi_type = entry
+            si = None if si is None else (float(si[0]), float(si[1]), dict(si[2]))
+            variables[name] = Variable(name, vr, kind, causality, variability, unit, description, start, si, fmi_type)
+        return FmuModel(path, data["model_name"], data["model_identifier"], data["guid"], data["generation_tool"],
+                        data["version"], variables, data["can_get_and_set_state"], data["can_serialize_state"],
+                        data["fmi_version"], data["unsupported"])
+    except (OSError, ValueError, KeyError, TypeError, IndexError):  # none yet, or damaged: read the FMU again
+        return None
+
+
+def _write_model_cache(model: FmuModel, cache: Path) -> None:
+    """Keep ``model`` beside its FMU (written whole or not at all; a folder that cannot be written keeps none)."""
+    import json
+    import threading
+
+    data = {"format": MODEL_CACHE_FORMAT, "stamp": _stamp(model.path), "model_name": model.model_name,
+            "model_identifier": model.model_identifier, "guid": model.guid, "generation_tool": model.generation_tool,
+            "version": model.version, "can_get_and_set_state": model.can_get_and_set_state,
+            "can_serialize_state": model.can_serialize_state, "fmi_version": model.fmi_version,
+            "unsupported": dict(model.unsupported),
+            "variables": [[v.name, v.value_reference, v.type, v.causality, v.variability, v.unit, v.description,
+                           v.start, None if v.si is None else [v.si[0], v.si[1], v.si[2]], v.fmi_type]
+                          for v in model.variables.values()]}
+    temporary = cache.with_name(f"{cache.name}.{os.getpid()}-{threading.get_ident()}.tmp")
+    try:
+        temporary.write_text(json.dumps(data), encoding="utf-8")
+        os.replace(temporary, cache)
+    except OSError:
+        with contextlib.suppress(OSError):
+            temporary.unlink()
+
+
+def _read_model_description(path: Path) -> FmuModel:
+    """``read_fmu_model`` from the FMU itself (fmpy's model description reader)."""
+    from fmpy import read_model_description  # fmpy imports numpy: only when an FMU must be read
+
     verify_archive(path)  # every member's name, method, size and CRC (orchestrator/archives.py)
     description = read_model_description(str(path), validate=False)
     if description.coSimulation is None:
@@ -718,8 +800,6 @@ class _Checker:
 
     def schedule_period(self, instances: Mapping[str, FmuInstance]) -> None:
         """The master precomputes which FMUs step at k mod lcm(step multiples): that period must be schedulable."""
-        from .algorithms import MAX_SCHEDULE  # algorithms imports this module (Connection)
-
         period = 1
         for name, instance in instances.items():
             period = math.lcm(period, instance.step_multiple)

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..build import FMI_VERSIONS, build_all
-
-FMI_CHOICES = {"2": (2,), "3": (3,), "both": FMI_VERSIONS}
+FMI_CHOICES = {"2": (2,), "3": (3,), "both": (2, 3)}  # orchestrator/build.py: FMI_VERSIONS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -20,6 +18,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..build import build_all
+
     for result in build_all(args.names or None, force=args.force, fmi=FMI_CHOICES[args.fmi]):
         print(f"{result.name:10s} {'built' if result.rebuilt else 'up to date':10s} {result.path}")
     return 0

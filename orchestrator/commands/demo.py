@@ -5,10 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..build import REPO_ROOT
-from ..execution import run_scenario
-from ..resolver import BuildingResolver
-from ..scenario import load_scenario
+from ..paths import REPO_ROOT
 from .run import print_summary
 
 DEMO_SCENARIO = REPO_ROOT / "scenarios" / "rlv_release_entry.toml"
@@ -21,6 +18,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..execution import run_scenario
+    from ..resolver import BuildingResolver
+    from ..scenario import load_scenario
+
     scenario = load_scenario(DEMO_SCENARIO, resolve=BuildingResolver())
     print(f"spacecosim demo: {scenario.simulation.description}")
     print(f"  scenario: {DEMO_SCENARIO.relative_to(REPO_ROOT)} "

@@ -6,7 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..fmu_export import export_fmu
 from .run import add_scenario_arguments, load
 
 
@@ -25,6 +24,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..fmu_export import export_fmu
+
     scenario = load(args)
     target = args.output or Path(f"{scenario.simulation.name}.fmu")
     result = export_fmu(scenario, target)

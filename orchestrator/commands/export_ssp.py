@@ -6,7 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..ssp import export_ssp
 from .run import add_scenario_arguments, load
 
 
@@ -23,6 +22,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..ssp import export_ssp
+
     scenario = load(args)
     target = args.output or Path(f"{scenario.simulation.name}.ssp")
     result = export_ssp(scenario, target)

@@ -13,13 +13,15 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..resolver import BuildingResolver
-from ..studies import radiation as study
-from ..sweep.cases import sweep_error
-from ..sweep.engine import SweepPlan, SweepReport
-from ..sweep.results import cell
 from .sweep import add_engine_arguments, execute, print_report, resume_hint
+
+if TYPE_CHECKING:  # the study and the sweep engine are imported by the handler (a light --help)
+    from ..sweep.engine import SweepPlan, SweepReport
+
+MISSIONS = ("eve2010", "eme2006")  # orchestrator/studies/radiation.py: MISSIONS
+PARAMETER_SETS = ("public", "note-calibrated")  # ... PARAMETER_SETS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -29,10 +31,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "co-simulation per onset, plus a GCR-only run) and report the total mission dose against "
                     "the onset day, the worst onset, the SPE scale factors and the limits exceeded.")
     parser.add_argument("--missions", default="eve2010,eme2006", metavar="LIST",
-                        help=f"comma-separated missions (default: eve2010,eme2006; known: {', '.join(study.MISSIONS)})")
+                        help=f"comma-separated missions (default: eve2010,eme2006; known: {', '.join(MISSIONS)})")
     parser.add_argument("--every-days", type=int, default=1, metavar="N",
                         help="an onset every N mission days (default 1: every day)")
-    parser.add_argument("--parameter-set", choices=tuple(study.PARAMETER_SETS), default="public",
+    parser.add_argument("--parameter-set", choices=PARAMETER_SETS, default="public",
                         help="radiation parameters: the public defaults or the set calibrated to the note")
     parser.add_argument("-o", "--output-dir", type=Path, default=None, metavar="DIR",
                         help="folder for the cases' records and logs (default: logs/radiation-study/)")
@@ -47,6 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
+    from ..studies import radiation as study
+    from ..sweep.results import cell
+
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=study.CSV_COLUMNS)
@@ -55,6 +60,10 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 
 def radiation_study_command(args: argparse.Namespace) -> int:
+    from ..resolver import BuildingResolver
+    from ..studies import radiation as study
+    from ..sweep.cases import sweep_error
+
     started = time.perf_counter()
     missions = study.parse_missions(args.missions)
     output_dir = (args.output_dir or Path.cwd() / "logs" / "radiation-study").resolve()

@@ -10,7 +10,6 @@ import sys
 from pathlib import Path
 
 from ..errors import SpacecosimError
-from ..replay.reader import open_log, select_signals
 
 EXIT_DEVIATES = 3  # replay drive: the FMU ran but its outputs deviate beyond the tolerance
 EXIT_DIFFERENT, EXIT_DIFF_ERROR = 1, 2  # replay diff, as diff(1) and cmp(1): 0 equal, 1 different, 2 trouble
@@ -96,6 +95,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def info_command(args: argparse.Namespace) -> int:
     from ..replay.info import describe, format_info
+    from ..replay.reader import open_log
 
     with open_log(args.log) as log:
         print(json.dumps(describe(log), indent=2) if args.json else format_info(log))
@@ -110,6 +110,7 @@ def info_command(args: argparse.Namespace) -> int:
 
 def export_command(args: argparse.Namespace) -> int:
     from ..replay.export import write_csv
+    from ..replay.reader import open_log, select_signals
 
     with open_log(args.log) as log:
         signals = select_signals(log, args.signals)
@@ -131,6 +132,7 @@ def export_command(args: argparse.Namespace) -> int:
 
 def plot_command(args: argparse.Namespace) -> int:
     from ..replay.plot import plot
+    from ..replay.reader import open_log, select_signals
 
     with open_log(args.log) as log:
         signals = select_signals(log, args.signals)
@@ -145,6 +147,7 @@ def drive_command(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
     from ..replay.drive import DEFAULT_ATOL, DEFAULT_RTOL, drive, format_result
+    from ..replay.reader import open_log
     from ..scenario import parse_override
 
     overrides = dict(parse_override(text) for text in args.overrides)
@@ -169,6 +172,7 @@ def drive_command(args: argparse.Namespace) -> int:
 def diff_command(args: argparse.Namespace) -> int:
     """``replay diff``: 0 equal, 1 different, 2 when a log cannot be read (one line on stderr, no traceback)."""
     from ..replay.diff import compare, format_result, to_data
+    from ..replay.reader import open_log
 
     try:
         with open_log(args.log_a) as a, open_log(args.log_b) as b:
@@ -194,6 +198,7 @@ def diff_command(args: argparse.Namespace) -> int:
 
 
 def serve_command(args: argparse.Namespace) -> int:
+    from ..replay.reader import open_log
     from ..replay.serve import LOOPBACK, serve
 
     if args.speed <= 0:

@@ -8,12 +8,10 @@ import shlex
 import signal
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..outcome import Status
-from ..resolver import BuildingResolver
-from ..scenario import parse_override
-from ..sweep.engine import DaskRunner, LocalRunner, Runner, SweepPlan, SweepReport, run_sweep
-from ..sweep.plan import checkpoint_interval, make_plan
+if TYPE_CHECKING:  # the engine and the scenario loader are imported by the handlers (a light --help)
+    from ..sweep.engine import Runner, SweepPlan, SweepReport
 
 
 def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
@@ -70,11 +68,15 @@ def _terminate_as_interrupt(signum, frame):  # noqa: ARG001 (signal handler sign
 
 
 def make_runner(args: argparse.Namespace) -> Runner:
+    from ..sweep.engine import DaskRunner, LocalRunner
+
     return DaskRunner(args.scheduler) if args.scheduler else LocalRunner(args.workers)
 
 
 def execute(plan: SweepPlan, args: argparse.Namespace, checkpoint_every_ns: int | None = None) -> SweepReport:
     """Run a plan with the engine options of ``args``; SIGTERM is handled like Ctrl-C."""
+    from ..sweep.engine import run_sweep
+
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     return run_sweep(plan, make_runner(args), force=args.force, progress=not args.quiet,
                      case_timeout_s=args.case_timeout, checkpoint_every_ns=checkpoint_every_ns)
@@ -95,6 +97,8 @@ def print_report(report: SweepReport, stream=sys.stdout) -> None:
 
 
 def resume_hint(report: SweepReport) -> str:
+    from ..outcome import Status
+
     command = shlex.join(["spacecosim", *sys.argv[1:]])
     left = report.count(Status.PENDING, Status.INTERRUPTED)
     return (f"interrupted: {len(report.results) - left} of {len(report.results)} case(s) done, {left} left; "
@@ -102,6 +106,10 @@ def resume_hint(report: SweepReport) -> str:
 
 
 def sweep_command(args: argparse.Namespace) -> int:
+    from ..resolver import BuildingResolver
+    from ..scenario import parse_override
+    from ..sweep.plan import checkpoint_interval, make_plan
+
     overrides = dict(parse_override(text) for text in args.overrides)
     plan = make_plan(args.scenario, cases_file=args.cases, grid=args.grid, random_count=args.random, seed=args.seed,
                      overrides=overrides, output_dir=args.output_dir, results_path=args.results,

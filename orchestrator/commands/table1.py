@@ -14,17 +14,16 @@ import argparse
 import csv
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
 
-from ..build import REPO_ROOT
 from ..errors import SweepError
-from ..outcome import OK_STATUSES
-from ..resolver import BuildingResolver
-from ..sweep.cases import Case
-from ..sweep.plan import make_plan
-from ..sweep.results import CaseResult, cell
+from ..paths import REPO_ROOT
 from .sweep import add_engine_arguments, execute, print_report, resume_hint
+
+if TYPE_CHECKING:  # the sweep engine is imported by the handler (a light --help)
+    from ..sweep.cases import Case
+    from ..sweep.results import CaseResult
 
 DATA = REPO_ROOT / "scenarios" / "table1.csv"
 BASE = REPO_ROOT / "scenarios" / "table1_case.toml"
@@ -33,8 +32,7 @@ INPUTS = ("payload_mass_kg", "scheme", "tether_length_km", "start_eccentricity",
           "release_orbits")
 
 
-@dataclass(frozen=True)
-class Quantity:
+class Quantity(NamedTuple):
     """One compared quantity: the paper's column in table1.csv, the FMU output, how to show it."""
 
     column: str
@@ -84,6 +82,8 @@ def case_id(row: Mapping[str, str]) -> str:
 
 
 def cases_of(rows: Sequence[Mapping[str, str]], path: Path) -> list[Case]:
+    from ..sweep.cases import Case
+
     cases = []
     for number, row in enumerate(rows, start=1):
         overrides = {f"tether.{k}": (row[k].strip() if k == "scheme" else float(row[k])) for k in INPUTS}
@@ -128,6 +128,8 @@ def csv_columns(schemes: Sequence[str]) -> list[str]:
 
 
 def write_csv(path: Path, lines: Sequence[Mapping[str, object]], schemes: Sequence[str]) -> None:
+    from ..sweep.results import cell
+
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=csv_columns(schemes), extrasaction="ignore")
@@ -144,6 +146,8 @@ def _fmt(value: object, digits: int, sign: bool = False) -> str:
 
 def format_table(lines: Sequence[Mapping[str, object]], schemes: Sequence[str]) -> str:
     """The comparison as text: per scheme and quantity, paper / sim / diff; * marks values uncertain in print."""
+    from ..outcome import OK_STATUSES
+
     width = 7
     group = 3 * width
     out = []
@@ -173,6 +177,9 @@ def format_table(lines: Sequence[Mapping[str, object]], schemes: Sequence[str]) 
 
 
 def table1_command(args: argparse.Namespace) -> int:
+    from ..resolver import BuildingResolver
+    from ..sweep.plan import make_plan
+
     schemes = SCHEMES if args.scheme == "both" else (args.scheme,)
     rows = read_rows(args.data, schemes)
     output_dir = args.output_dir or Path.cwd() / "logs" / "table1"

@@ -23,7 +23,6 @@ from typing import Any
 
 from ..build import REPO_ROOT
 from ..errors import Problem, SweepError
-from ..replay.reader import open_log, series
 from ..resolver import BuildingResolver, Resolver
 from ..scenario import COMMAND_LINE, Value, load_scenario
 from ..sweep.cases import Case
@@ -191,6 +190,8 @@ def exceedances(result: CaseResult, limits: Mapping[str, float]) -> dict[str, di
 def log_lookup(log_path: str) -> Callable[[float], tuple[float, float]]:
     """From the recorded GCR-only run: day -> (SPE scale factor, activity index) held over the step from that
     day (the first record after it: an output at t_k refers to the step that ends at t_k)."""
+    from ..replay.reader import open_log, series  # the MCAP reader, only where a log is read
+
     with open_log(log_path) as log:
         wanted = {f"{RADIATION}.spe_scale_factor", f"{RADIATION}.solar_activity_index"}
         signals = [s for s in log.signals() if s.key in wanted]

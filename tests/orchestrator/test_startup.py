@@ -1,0 +1,86 @@
+"""A quick start: ``spacecosim --help`` and ``spacecosim validate`` import neither fmpy nor numpy nor the MCAP
+writer (orchestrator/cli.py imports only the named command's module; the commands import their work's modules
+in their handlers), and a built FMU's model description is read once (orchestrator/scenario.py,
+``read_fmu_model``: kept beside the FMU in the build folder).
+
+The import checks run in fresh interpreters (the pytest process has imported everything).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+
+import pytest
+from helpers import run_python
+
+from orchestrator import scenario as scenario_module
+from orchestrator.scenario import MODEL_CACHE_SUFFIX, read_fmu_model
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["validate", "scenarios/rlv_release_entry.toml"]],
+                         ids=["help", "validate"])
+def test_help_and_validate_import_nothing_heavy(argv, built_fmu):
+    for name in ("tether", "tps", "radiation"):
+        read_fmu_model(built_fmu(name))  # their models kept beside them, as after any earlier validate or run
+    done = run_python(f"""
+        import sys
+        from orchestrator.cli import main
+        try:
+            code = main({argv!r})
+        except SystemExit as exit:  # --help
+            code = exit.code
+        heavy = sorted(m for m in sys.modules if m.split(".")[0] in ("fmpy", "numpy", "foxglove", "mcap")
+                       or m in ("orchestrator.execution", "orchestrator.slaves"))
+        print("HEAVY", code, heavy)
+    """)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[-1] == "HEAVY 0 []"
+
+
+def test_a_named_command_imports_only_its_module():
+    done = run_python("""
+        import sys
+        from orchestrator.cli import make_parser
+        make_parser("validate")
+        print(sorted(m for m in sys.modules if m.startswith("orchestrator.commands.")))
+    """)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[-1] == "['orchestrator.commands.run']"
+
+
+@pytest.fixture
+def built_copy(built_fmu, tmp_path, monkeypatch):
+    """A copy of the built TPS FMU in a build folder of its own (``SPACECOSIM_BUILD_DIR``)."""
+    folder = tmp_path / "build"
+    folder.mkdir()
+    monkeypatch.setenv("SPACECOSIM_BUILD_DIR", str(folder))
+    return shutil.copy(built_fmu("tps"), folder / "tps.fmu")
+
+
+def test_a_built_fmus_model_is_kept_beside_it_and_read_back_equal(built_copy):
+    """The kept model equals what fmpy's reader gives (an independent reading of the same file)."""
+    direct = scenario_module._read_model_description(built_copy)
+    first = read_fmu_model(built_copy)
+    cache = built_copy.with_name(built_copy.name + MODEL_CACHE_SUFFIX)
+    assert first == direct and cache.is_file()
+    assert read_fmu_model(built_copy) == direct  # now from the kept model
+    assert json.loads(cache.read_text())["stamp"][0] == built_copy.stat().st_size
+
+
+def test_a_kept_model_of_another_file_or_damaged_is_read_again(built_copy, linear_fmu):
+    read_fmu_model(built_copy)
+    cache = built_copy.with_name(built_copy.name + MODEL_CACHE_SUFFIX)
+    shutil.copy(linear_fmu, built_copy)  # another FMU under the same name: its size and time differ
+    direct = scenario_module._read_model_description(built_copy)
+    assert read_fmu_model(built_copy) == direct and direct.model_name != "SpacecosimTps"
+    cache.write_text('{"format": 1, "stamp": [1, 2], "variables": [["broken"]]')  # not even JSON
+    assert read_fmu_model(built_copy) == direct
+    data = json.loads(cache.read_text())  # rewritten whole
+    assert data["stamp"] == [built_copy.stat().st_size, built_copy.stat().st_mtime_ns]
+
+
+def test_an_fmu_outside_the_build_folder_keeps_no_model(linear_fmu):
+    read_fmu_model(linear_fmu)
+    assert not os.path.exists(str(linear_fmu) + MODEL_CACHE_SUFFIX)
