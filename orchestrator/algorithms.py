@@ -27,7 +27,7 @@ from .slaves import Port, Slave
 class SlaveLinks:
     """One slave's ports: connected outputs it publishes and the inputs it receives (with their sources)."""
 
-    __slots__ = ("slave", "multiple", "step_s", "outputs", "inputs", "transfers", "scaled")
+    __slots__ = ("slave", "multiple", "step_s", "outputs", "inputs", "transfers", "scaled", "writes", "reads")
 
     def __init__(self, slave: Slave, outputs: Sequence[Port], inputs: Sequence[Port],
                  transfers: Sequence[tuple[object, int, object, int]],
@@ -39,18 +39,25 @@ class SlaveLinks:
         self.inputs = list(inputs)
         self.transfers = list(transfers)  # (source values, index, target values, index)
         self.scaled = list(scaled)  # (source values, index, target values, index, factor, offset): converted
+        # (call, port): the slave's set/get of each port (Slave.port_call: an FMU's own C function in this process)
+        self.writes = tuple((slave.port_call(port, True), port) for port in self.inputs)
+        self.reads = tuple((slave.port_call(port, False), port) for port in self.outputs)
 
     def pull_inputs(self) -> None:
         for source, i, target, j in self.transfers:
             target[j] = source[i]
         for source, i, target, j, factor, offset in self.scaled:
             target[j] = source[i] * factor + offset
-        for port in self.inputs:
-            self.slave.set(port)
+        for write, port in self.writes:
+            status = write()
+            if status is not None and status > 1:
+                self.slave.port_failed(port, status, True)
 
     def publish_outputs(self) -> None:
-        for port in self.outputs:
-            self.slave.get(port)
+        for read, port in self.reads:
+            status = read()
+            if status is not None and status > 1:
+                self.slave.port_failed(port, status, False)
 
 
 def link_slaves(slaves: Mapping[str, Slave], connections: Sequence[Connection],

@@ -376,7 +376,7 @@ class Execution:
 
         end_ns = sim.end_ns  # stop, or without one the last step whose log time MCAP can hold
         manipulators = tuple(m.step_starting for m in self.manipulators)
-        observers = tuple(o.step_complete for o in self.observers)
+        observers = tuple(o.step_complete for o in self.observers if o.watches_steps)
         k, t_ns = self.k, self.t_ns
         try:
             while t_ns < end_ns:

@@ -40,6 +40,11 @@ class Observer:
         """Macro step ``k`` has ended at ``t_ns`` [ns]; a message asks the execution to stop the run."""
         return None
 
+    @property
+    def watches_steps(self) -> bool:
+        """The observer does something at ``step_complete`` (the execution calls only those at every step)."""
+        return type(self).step_complete is not Observer.step_complete
+
     def simulation_ended(self, outcome: RunOutcome) -> None:
         """The run has ended (any way: also failed or interrupted); the slaves are not yet shut down."""
 
@@ -67,6 +72,10 @@ class ProgressBar(Observer):
     def step_complete(self, k: int, t_ns: int) -> None:
         if not k % PROGRESS_EVERY:
             self.meter.tick(t_ns)
+
+    @property
+    def watches_steps(self) -> bool:
+        return self.meter.enabled  # no bar (not a terminal, or -q): nothing to do at a step
 
     def simulation_ended(self, outcome: RunOutcome) -> None:
         self.meter.close(outcome.time_ns)

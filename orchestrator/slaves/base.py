@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import ctypes
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from functools import partial
 
 from ..scenario import FmuModel, Value, Variable
@@ -180,6 +180,17 @@ class Slave(ABC):
     @abstractmethod
     def set(self, port: Port) -> None:
         """Write ``port.values`` into the slave."""
+
+    def port_call(self, port: Port, writing: bool) -> Callable[[], int | None]:
+        """What the algorithms call at every step to ``set`` (``writing``) or ``get`` ``port``: a callable
+        without arguments that returns None, or an FMI status when it is the FMU's own C function, which the
+        caller passes to ``port_failed`` when it is an error (a slave in this process saves a Python call per
+        port and step that way). By default ``set``/``get`` bound to the port."""
+        return partial(self.set if writing else self.get, port)
+
+    def port_failed(self, port: Port, status: int, writing: bool) -> None:
+        """Raise the ``FmuError`` of a ``port_call`` that returned the error ``status``."""
+        raise NotImplementedError(f"{type(self).__name__}'s port calls return no status")
 
     # ------------------------------------------------------------------ state (FMI 2.0 §2.1.8)
     def save_state(self, into: object | None = None) -> object:

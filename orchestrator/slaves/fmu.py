@@ -46,14 +46,24 @@ LOG_TAIL_LINES = 20
 # instance and a port's arrays bound once (``functools.partial``): 0.35–0.45 µs a call less than fmpy's ctypes
 # functions, whose argument types convert and check every argument on every call (docs/benchmarks.md).
 # fmi2Status fmi2Get<T>/fmi2Set<T>(fmi2Component, const fmi2ValueReference[], size_t, <T>[])
-_VALUES_CALL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p)
+_VALUES = (ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p)
 # fmi2Status fmi2DoStep(fmi2Component, fmi2Real currentCommunicationPoint, fmi2Real stepSize, fmi2Boolean)
-_DO_STEP_CALL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+_DO_STEP = (ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+_VALUES_CALL, _DO_STEP_CALL = ctypes.CFUNCTYPE(*_VALUES), ctypes.CFUNCTYPE(*_DO_STEP)
+# A pythonfmu FMU's calls run Python code, which takes the GIL: they are made holding it (PYFUNCTYPE) rather than
+# releasing it for the FMU to take it back at once (0.1–0.15 µs a call); a native FMU's calls release it, so that
+# threads of its own calling back into Python never wait for the master's.
+_VALUES_CALL_GIL, _DO_STEP_CALL_GIL = ctypes.PYFUNCTYPE(*_VALUES), ctypes.PYFUNCTYPE(*_DO_STEP)
 
 
 def _address_call(function, prototype):
     """The C function behind one of fmpy's ctypes functions, called through ``prototype``."""
     return prototype(ctypes.cast(function, ctypes.c_void_p).value)
+
+
+def runs_python(model) -> bool:
+    """The FMU was made by pythonfmu or pythonfmu3: its functions run Python code in the host's interpreter."""
+    return model.generation_tool.startswith("PythonFMU")
 
 
 # fmpy's native logger proxy (which formats the variadic C message) keeps *one* Python logger per process, so
@@ -169,9 +179,13 @@ class FmuSlave(FmiPorts, FmiStatusMapping, Slave):
         self._guarded("fmi2Instantiate", lambda: self._fmu.instantiate(callbacks=self._callbacks, loggingOn=True))
         functions = internals.fmpy_functions(self._fmu)  # fmpy's ctypes functions, called directly in the loop
         self._component = self._fmu.component
-        self._do_step = partial(_address_call(functions["fmi2DoStep"], _DO_STEP_CALL), self._component)
-        self._getters = {kind: _address_call(functions[f"fmi2Get{kind}"], _VALUES_CALL) for kind in KINDS}
-        self._setters = {kind: _address_call(functions[f"fmi2Set{kind}"], _VALUES_CALL) for kind in KINDS}
+        # the loop's calls get the instance as a ctypes object, which ctypes passes as it is (no conversion)
+        handle = ctypes.c_void_p(self._component)
+        values, step = (_VALUES_CALL_GIL, _DO_STEP_CALL_GIL) if runs_python(model) else (_VALUES_CALL, _DO_STEP_CALL)
+        self._do_step = partial(_address_call(functions["fmi2DoStep"], step), handle)
+        self._getters = {kind: _address_call(functions[f"fmi2Get{kind}"], values) for kind in KINDS}
+        self._setters = {kind: _address_call(functions[f"fmi2Set{kind}"], values) for kind in KINDS}
+        self._handle = handle
         self._get_boolean_status = functions["fmi2GetBooleanStatus"]
         self._state = "instantiated"
 
@@ -185,7 +199,7 @@ class FmuSlave(FmiPorts, FmiStatusMapping, Slave):
         self._state = "stepping"
 
     def bind(self, port: Port) -> None:
-        port.bind(self._component, self._getters[port.fmi_type], self._setters[port.fmi_type])
+        port.bind(self._handle, self._getters[port.fmi_type], self._setters[port.fmi_type])
 
     def set_values(self, values: Mapping[str, Value], why: str = "") -> None:  # noqa: ARG002
         """Set variables by name (set-up and scheduled events only: resolves names)."""
@@ -274,6 +288,16 @@ class FmuSlave(FmiPorts, FmiStatusMapping, Slave):
         status = port.write()
         if status > 1:
             self._fail(f"fmi2Set{port.kind}", status, self.time_s)
+
+    def port_call(self, port: Port, writing: bool):
+        """The port's fmi2Set/fmi2Get C call itself (its status to ``port_failed``); ``get`` for a String port
+        (its values are copied after the call)."""
+        if writing:
+            return port.write
+        return port.read if port.kind != "String" else partial(self.get, port)
+
+    def port_failed(self, port: Port, status: int, writing: bool) -> None:
+        self._fail(f"fmi2{'Set' if writing else 'Get'}{port.kind}", status, self.time_s)
 
     # ---------------------------------------------------------------- status mapping
     def _terminated(self) -> bool:

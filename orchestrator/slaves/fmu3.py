@@ -30,17 +30,18 @@ from fmpy.fmi3 import FMU3Slave, fmi3FMUState
 from .. import internals
 from ..scenario import FmuInstance, Value, Variable
 from .base import FMI3_C_TYPES, Port, Slave
-from .fmu import LOG_TAIL_LINES, STATUS, FmiPorts, FmiStatusMapping, _address_call, _SavedState, unpack
+from .fmu import LOG_TAIL_LINES, STATUS, FmiPorts, FmiStatusMapping, _address_call, _SavedState, runs_python, unpack
 
 # fmi3Status fmi3Get<T>/fmi3Set<T>(fmi3Instance, const fmi3ValueReference[], size_t nValueReferences,
 #                                  <T> values[], size_t nValues)
-_VALUES_CALL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p,
-                                ctypes.c_size_t)
+_VALUES = (ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p, ctypes.c_size_t)
 # fmi3Status fmi3DoStep(fmi3Instance, fmi3Float64 currentCommunicationPoint, fmi3Float64 communicationStepSize,
 #                       fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean* eventHandlingNeeded,
 #                       fmi3Boolean* terminateSimulation, fmi3Boolean* earlyReturn, fmi3Float64* lastSuccessfulTime)
-_DO_STEP_CALL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
-                                 ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
+_DO_STEP = (ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool, ctypes.c_void_p,
+            ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
+_VALUES_CALL, _DO_STEP_CALL = ctypes.CFUNCTYPE(*_VALUES), ctypes.CFUNCTYPE(*_DO_STEP)
+_VALUES_CALL_GIL, _DO_STEP_CALL_GIL = ctypes.PYFUNCTYPE(*_VALUES), ctypes.PYFUNCTYPE(*_DO_STEP)  # as fmu.py's
 
 
 class Fmu3Slave(FmiPorts, FmiStatusMapping, Slave):
@@ -88,11 +89,12 @@ class Fmu3Slave(FmiPorts, FmiStatusMapping, Slave):
         # the arguments of the loop's calls as ctypes objects, which ctypes passes as they are (about 0.3 µs a
         # call less than converting Python ints anew)
         self._instance = ctypes.c_void_p(self._fmu.component)
-        self._do_step = partial(_address_call(functions["fmi3DoStep"], _DO_STEP_CALL), self._instance)
+        values, step = (_VALUES_CALL_GIL, _DO_STEP_CALL_GIL) if runs_python(model) else (_VALUES_CALL, _DO_STEP_CALL)
+        self._do_step = partial(_address_call(functions["fmi3DoStep"], step), self._instance)
         self._step_outputs = (ctypes.c_bool(True), *(ctypes.c_void_p(ctypes.addressof(flag)) for flag in (
             self._event_needed, self._terminate, self._early, self._last_time)))
-        self._getters = {t: _address_call(functions[f"fmi3Get{t}"], _VALUES_CALL) for t in FMI3_C_TYPES}
-        self._setters = {t: _address_call(functions[f"fmi3Set{t}"], _VALUES_CALL) for t in FMI3_C_TYPES}
+        self._getters = {t: _address_call(functions[f"fmi3Get{t}"], values) for t in FMI3_C_TYPES}
+        self._setters = {t: _address_call(functions[f"fmi3Set{t}"], values) for t in FMI3_C_TYPES}
         self._state = "instantiated"
 
     def initialize(self, parameters: Mapping[str, Value], start_s: float, stop_s: float | None) -> None:
@@ -196,5 +198,15 @@ class Fmu3Slave(FmiPorts, FmiStatusMapping, Slave):
         status = port.write()
         if status > 1:
             self._fail(f"fmi3Set{port.fmi_type}", status, self.time_s)
+
+    def port_call(self, port: Port, writing: bool):
+        """The port's fmi3Set/fmi3Get C call itself (its status to ``port_failed``); ``get`` for a String port
+        (its values are copied after the call)."""
+        if writing:
+            return port.write
+        return port.read if port.kind != "String" else partial(self.get, port)
+
+    def port_failed(self, port: Port, status: int, writing: bool) -> None:
+        self._fail(f"fmi3{'Set' if writing else 'Get'}{port.fmi_type}", status, self.time_s)
 
     # ---------------------------------------------------------------- status mapping
