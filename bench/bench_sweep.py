@@ -5,6 +5,11 @@
 2. Scheduling overhead per case: N trivial cases (the linear test FMU, one step, no log) run with 1 worker;
    overhead = (sweep wall time − Σ run time of the cases) / N, locally and on a Dask LocalCluster (1 worker
    process, 1 thread). Aim: < 0.5 s.
+3. ``--eve2010 N`` (only this part): a sweep of N cases of scenarios/eve2010.toml (one SPE onset day each, with
+   their logs) with 2 local workers, in a fresh process each time (its fork server starts with it, as in
+   ``spacecosim sweep``), beside standalone ``spacecosim run`` of the scenario: the sweep's wall time against
+   N × the run's stepping time ÷ workers (aim ≤ 1.2×), and the cases' own set-up time (aim < 0.1 s after the
+   first case of each worker), medians of ``--repeat`` interleaved rounds.
 
 The fork server is warmed up first (its one-off start, about 0.5 s with its preloads, is not a per-case cost).
 """
@@ -60,11 +65,75 @@ def overhead(folder: Path, scenario: Path, count: int, runner, tag: str) -> tupl
     return report.wall_time_s, (report.wall_time_s - run) / count, per_case_wall
 
 
+EVE2010 = REPO / "scenarios" / "eve2010.toml"
+SWEEP_ONE = """
+import json, sys, tempfile, time
+from pathlib import Path
+sys.path.insert(0, {repo!r})
+from orchestrator.sweep.engine import LocalRunner, run_sweep
+from orchestrator.sweep.plan import make_plan
+with tempfile.TemporaryDirectory() as folder:
+    started = time.perf_counter()
+    plan = make_plan(Path({scenario!r}), grid=["radiation.spe_onset_day=" + ",".join(str(60 + d) for d in range({n}))],
+                     output_dir=Path(folder))
+    report = run_sweep(plan, LocalRunner({workers}), force=True, progress=False)
+    wall = time.perf_counter() - started
+    assert all(r.ok for r in report.results), [r.error for r in report.results if not r.ok]
+    print(json.dumps({{"wall_s": wall, "sweep_s": report.wall_time_s,
+                       "setup_s": [getattr(r, "setup_time_s", None) for r in report.results],
+                       "run_s": [r.run_time_s for r in report.results]}}))
+"""
+
+
+def eve2010(count: int, repeat: int, workers: int = 2) -> None:
+    """Part 3: the sweep of ``count`` eve2010 cases against the scenario's own stepping time (module docstring)."""
+    import json
+    import statistics
+    import subprocess
+
+    sweeps, stepping, loads = [], [], []
+    for _ in range(repeat):
+        loads.append(os.getloadavg()[0])
+        with tempfile.TemporaryDirectory() as folder:
+            summary = Path(folder) / "summary.json"
+            done = subprocess.run([sys.executable, "-m", "orchestrator", "run", str(EVE2010), "-o", folder, "-q",
+                                   "--summary-json", str(summary)], cwd=REPO, capture_output=True, text=True)
+            if done.returncode:
+                raise SystemExit(done.stderr)
+            stepping.append(json.loads(summary.read_text())["statistics"]["stepping_time_s"])
+        loads.append(os.getloadavg()[0])
+        code = SWEEP_ONE.format(repo=str(REPO), scenario=str(EVE2010), n=count, workers=workers)
+        done = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
+        if done.returncode:
+            raise SystemExit(done.stderr)
+        sweeps.append(json.loads(done.stdout.splitlines()[-1]))
+    step = statistics.median(stepping)
+    walls = [s["wall_s"] for s in sweeps]
+    ideal = count * step / workers
+    print(f"eve2010: {count} cases, {workers} workers, {repeat} rounds, load average {min(loads):.1f}–{max(loads):.1f}")
+    print(f"  standalone run: stepping {step:.3f} s (median; {min(stepping):.3f}–{max(stepping):.3f})")
+    print(f"  sweep wall {statistics.median(walls):.2f} s (median; {min(walls):.2f}–{max(walls):.2f}); "
+          f"{count} × stepping ÷ {workers} = {ideal:.2f} s: **{statistics.median(walls) / ideal:.2f}×**")
+    for s in sweeps:
+        later = [x for x in s["setup_s"][workers:] if x is not None]  # the first case of each worker slot aside
+        in_case = [r - (x or 0.0) for r, x in zip(s["run_s"], s["setup_s"], strict=True)]
+        if later:
+            print(f"  a round: cases' set-up median {statistics.median(later):.3f} s (after the first), "
+                  f"stepping in the sweep median {statistics.median(in_case):.3f} s")
+        else:
+            print(f"  a round: cases' run median {statistics.median(s['run_s']):.3f} s (set-up not reported)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trivial", type=int, default=40, help="trivial cases for the overhead (default 40)")
     parser.add_argument("--no-dask", action="store_true", help="skip the Dask overhead measurement")
+    parser.add_argument("--eve2010", type=int, default=None, metavar="N", help="only part 3, with N cases")
+    parser.add_argument("--repeat", type=int, default=3, help="rounds of part 3 (default 3)")
     args = parser.parse_args()
+    if args.eve2010:
+        eve2010(args.eve2010, args.repeat)
+        return
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
           f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:

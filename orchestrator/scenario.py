@@ -327,8 +327,12 @@ def _stamp(path: Path) -> list[int]:
     return [status.st_size, status.st_mtime_ns]
 
 
+_START_TYPES = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool, "String": str}
+
+
 def _cached_model(path: Path, cache: Path) -> FmuModel | None:
-    """The model kept in ``cache`` if it was read from this very file (same size and time), else None."""
+    """The model kept in ``cache`` if it was read from this very file (same size and time) and is whole (every
+    value of its type), else None."""
     import json
 
     try:
@@ -338,13 +342,24 @@ def _cached_model(path: Path, cache: Path) -> FmuModel | None:
         variables = {}
         for entry in data["variables"]:
             name, vr, kind, causality, variability, unit, description, start, si, fmi_type = entry
-            si = None if si is None else (float(si[0]), float(si[1]), dict(si[2]))
+            if not (all(isinstance(x, str) for x in (name, causality, variability, unit, description, fmi_type))
+                    and type(vr) is int and kind in _START_TYPES
+                    and (start is None or type(start) is _START_TYPES[kind])
+                    and (si is None or (len(si) == 3 and all(type(x) in (int, float) for x in si[:2])
+                                        and all(isinstance(k, str) and type(e) is int for k, e in si[2].items())))):
+                return None
+            si = None if si is None else (si[0], si[1], dict(si[2]))
             variables[name] = Variable(name, vr, kind, causality, variability, unit, description, start, si, fmi_type)
-        return FmuModel(path, data["model_name"], data["model_identifier"], data["guid"], data["generation_tool"],
-                        data["version"], variables, data["can_get_and_set_state"], data["can_serialize_state"],
-                        data["fmi_version"], data["unsupported"])
-    except (OSError, ValueError, KeyError, TypeError, IndexError):  # none yet, or damaged: read the FMU again
-        return None
+        texts = [data[k] for k in ("model_name", "model_identifier", "guid", "generation_tool", "version",
+                                   "fmi_version")]
+        flags = [data["can_get_and_set_state"], data["can_serialize_state"]]
+        unsupported = data["unsupported"]
+        if not (all(isinstance(x, str) for x in texts) and all(type(x) is bool for x in flags)
+                and all(isinstance(k, str) and isinstance(v, str) for k, v in unsupported.items())):
+            return None
+        return FmuModel(path, *texts[:5], variables, *flags, texts[5], dict(unsupported))
+    except (OSError, ValueError, KeyError, TypeError, IndexError, AttributeError, RecursionError):
+        return None  # none yet, or damaged: read the FMU again
 
 
 def _write_model_cache(model: FmuModel, cache: Path) -> None:

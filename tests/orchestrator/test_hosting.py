@@ -172,3 +172,58 @@ def test_a_built_in_fmu_hosted_before_in_this_process_goes_to_a_worker_with_the_
     (first, outputs_first), (second, outputs_second) = json.loads(done.stdout.splitlines()[-1])
     assert (first, second) == ("none", "process")
     assert outputs_first == outputs_second
+
+
+REFERENCES = ["tether", "tps", "tps@fmi2", "tps@fmi3", "radiation", "helio", "/opt/models/foreign.fmu", "lin.fmu"]
+
+
+def test_the_policy_holds_for_any_scenario(linear_fmu, tmp_path):
+    """Property-based (fixed seed), on instances made directly (no FMU is read or loaded): whatever the FMUs, their
+    keys and the run's policy, an FMU's own choice wins, ``python`` means a worker, and under "auto" only built-in
+    FMUs without a time limit are in the master, one instance of each."""
+    from dataclasses import replace
+
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    from orchestrator.build import builtin_reference
+    from orchestrator.scenario import FmuInstance
+
+    base = load_scenario(_two(tmp_path, str(linear_fmu), str(linear_fmu)))
+    model = base.fmus["first"].model
+
+    @settings(max_examples=400, derandomize=True, database=None, deadline=None,
+              suppress_health_check=list(HealthCheck))
+    @given(st.data())
+    def check(data):
+        fmus = {}
+        for i in range(data.draw(st.integers(1, 5))):
+            fmus[f"f{i}"] = FmuInstance(f"f{i}", data.draw(st.sampled_from(REFERENCES)), model, 1, {},
+                                        data.draw(st.sampled_from([None, "process", "none"])),
+                                        data.draw(st.sampled_from([None, "/usr/bin/python3"])),
+                                        data.draw(st.sampled_from([None, 2.0])))
+        policy = data.draw(st.sampled_from(["auto", "process", "none"]))
+        simulation = replace(base.simulation, isolation=policy, step_timeout_s=data.draw(st.sampled_from([None, 7.0])))
+        plan = plan_hosting(simulation, fmus, hosted_here=set())
+        in_master: dict[str, int] = {}
+        for name, instance in fmus.items():
+            hosting = plan[name]
+            assert hosting.reason and hosting.isolation in ("process", "none")
+            builtin = builtin_reference(instance.reference)
+            if instance.isolation is not None:
+                assert hosting.isolation == instance.isolation
+            elif instance.python:
+                assert hosting.in_worker
+            elif policy != "auto":
+                assert hosting.isolation == policy
+            else:
+                limited = instance.step_timeout_s is not None or simulation.step_timeout_s is not None
+                assert hosting.in_worker == (limited or builtin is None or in_master.get(builtin[0], 0) > 0)
+            if hosting.in_worker:
+                own = instance.step_timeout_s
+                assert hosting.step_timeout_s == (own if own is not None else simulation.step_timeout_s)
+                assert hosting.python == instance.python
+            elif builtin is not None:
+                in_master[builtin[0]] = in_master.get(builtin[0], 0) + 1
+
+    check()

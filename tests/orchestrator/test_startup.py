@@ -14,6 +14,8 @@ import shutil
 
 import pytest
 from helpers import run_python
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from orchestrator import scenario as scenario_module
 from orchestrator.scenario import MODEL_CACHE_SUFFIX, read_fmu_model
@@ -84,3 +86,47 @@ def test_a_kept_model_of_another_file_or_damaged_is_read_again(built_copy, linea
 def test_an_fmu_outside_the_build_folder_keeps_no_model(linear_fmu):
     read_fmu_model(linear_fmu)
     assert not os.path.exists(str(linear_fmu) + MODEL_CACHE_SUFFIX)
+
+
+JSON = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+                    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+                    max_leaves=20)
+
+
+def test_a_kept_model_of_any_content_is_read_as_the_fmus_own_or_not_at_all(built_copy):
+    """Hostile content under the right stamp (a damaged or edited file): never an exception, never a model with a
+    value of the wrong type — the FMU is read again instead; junk (bytes, JSON that is not a whole model) gives
+    exactly the FMU's own model (property-based, fixed seed)."""
+    direct = read_fmu_model(built_copy)
+    cache = built_copy.with_name(built_copy.name + MODEL_CACHE_SUFFIX)
+    kept = json.loads(cache.read_text())
+    stamp = kept["stamp"]
+
+    @settings(max_examples=300, derandomize=True, database=None, deadline=None,
+              suppress_health_check=list(HealthCheck))
+    @given(st.data())
+    def check(data):
+        how = data.draw(st.sampled_from(["bytes", "json", "field", "variable"]))
+        if how == "bytes":
+            cache.write_bytes(data.draw(st.binary(max_size=200)))
+        elif how == "json":
+            cache.write_text(json.dumps({"format": 1, "stamp": stamp, **data.draw(st.dictionaries(
+                st.sampled_from(sorted(kept)), JSON, max_size=6))}))
+        else:
+            changed = json.loads(json.dumps(kept))
+            if how == "field":
+                changed[data.draw(st.sampled_from(sorted(set(kept) - {"stamp", "format"})))] = data.draw(JSON)
+            else:
+                entry = data.draw(st.sampled_from(changed["variables"]))
+                entry[data.draw(st.integers(0, len(entry) - 1))] = data.draw(JSON)
+            cache.write_text(json.dumps(changed))
+        model = read_fmu_model(built_copy)
+        if how in ("bytes", "json"):
+            assert model == direct
+        assert all(isinstance(x, str) for x in (model.model_name, model.model_identifier, model.guid))
+        for variable in model.variables.values():
+            assert isinstance(variable.name, str) and type(variable.value_reference) is int
+            assert variable.type in ("Real", "Integer", "Enumeration", "Boolean", "String")
+            assert variable.start is None or isinstance(variable.start, float | int | bool | str)
+
+    check()
