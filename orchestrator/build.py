@@ -42,7 +42,7 @@ from .paths import REPO_ROOT
 from .units import BASE_UNITS, SiUnit, si_unit
 
 FMU_SOURCES = REPO_ROOT / "fmus"
-BUILD_FORMAT = "units-2+imports+bytecode-1"  # what the build adds to pythonfmu output (in the digest: a change rebuilds)
+BUILD_FORMAT = "units-2+imports+bytecode-1"  # what the build adds to pythonfmu output (in the digest: changes rebuild)
 UNIT_IN_DESCRIPTION = re.compile(r"\[([^\[\]]+)\]\s*$")
 PYPROJECT = REPO_ROOT / "pyproject.toml"
 BUNDLED_BY_PYTHONFMU = {"pythonfmu", "pythonfmu3"}  # pythonfmu(3) copies itself into every FMU's resources/

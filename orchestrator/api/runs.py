@@ -1,6 +1,7 @@
 """``run(scenario, …) -> Run``: one co-simulation from Python, what ``spacecosim run`` does (docs/api.md).
 
-``load_source`` is the loading both use (a scenario file, or an SSP package imported first), ``run`` adds the
+``load_source`` (orchestrator/sources.py) is the loading both use (a scenario file, or an SSP package imported
+first), ``run`` adds the
 keyword options a notebook user reaches for and wraps the ``RunSummary`` of ``execution.run_scenario`` in a
 ``Run``: its status, outputs and statistics, its recorded signals read back from the log (``signals``,
 ``arrays``), a plot and a Jupyter representation.
@@ -11,14 +12,15 @@ from __future__ import annotations
 import html
 import math
 import os
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..errors import InputKindError, Problem, RunError, UsageError
+from ..errors import Problem, RunError, UsageError
 from ..outcome import RunSummary
 from ..scenario import Scenario, Value
+from ..sources import load_source
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -28,32 +30,6 @@ if TYPE_CHECKING:
 
 AUTO = "auto"  # log=AUTO: logs/<name>-<UTC stamp>.mcap (or in output_dir)
 WHERE = "run()"  # the "file" of the problems with run()'s own arguments
-
-
-def load_source(path: str | Path, overrides: Mapping[str, Value] | None = None, *, fmi: int = 2,
-                note: Callable[[str], None] | None = None) -> Scenario:
-    """The scenario at ``path`` with its ``overrides``, its built-in FMUs built if stale (FMI ``fmi``); an SSP
-    package (``.ssp``, its unzipped folder, or a bare ``.ssd``: ``ssp_import.package_kind``) is imported first,
-    each of its notes passed to ``note``; a folder without a system structure, or an FMU, is refused in one line
-    (``InputKindError``). ``spacecosim run`` and ``validate`` load through this."""
-    from ..resolver import BuildingResolver
-    from ..scenario import load_scenario
-    from ..ssp_import import SSD_NAME, load_ssp, package_kind
-
-    path = Path(path)
-    if package_kind(path) is not None:
-        scenario, notes = load_ssp(path, overrides, resolve=BuildingResolver(fmi))
-        for text in notes:
-            if note is not None:
-                note(text)
-        return scenario
-    if path.is_dir():
-        raise InputKindError(f"{path} is a folder without {SSD_NAME}: expected a scenario file (.toml), an "
-                             f"SSP package (.ssp), a folder holding {SSD_NAME}, or a system structure (.ssd)")
-    if path.suffix.lower() == ".fmu" and path.is_file():
-        raise InputKindError(f"{path} is an FMU, not a scenario: name it in a scenario file (.toml), "
-                             f"[fmus.NAME] fmu = \"{path}\" (docs/orchestrator.md, \"Scenario files\")")
-    return load_scenario(path, overrides, resolve=BuildingResolver(fmi))
 
 
 def check_overrides(values: Any, argument: str, where: str = WHERE) -> dict[str, Value]:

@@ -6,10 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..resolver import BuildingResolver
-from ..scenario import load_scenario
-from ..ssp_import import import_ssp, write_scenario
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -37,6 +33,10 @@ def _name(package: Path) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..resolver import BuildingResolver
+    from ..scenario import load_scenario
+    from ..ssp_import import import_ssp, write_scenario
+
     target = args.output or Path(f"{_name(args.package)}.toml")
     fmu_dir = args.fmu_dir or target.with_name(f"{target.stem}_fmus")
     imported = import_ssp(args.package, fmu_dir)

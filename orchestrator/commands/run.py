@@ -1,4 +1,8 @@
-"""``spacecosim run`` and ``spacecosim validate``: run a scenario (or only check it)."""
+"""``spacecosim run`` and ``spacecosim validate``: run a scenario (or only check it).
+
+``validate`` imports neither fmpy nor numpy (nor the MCAP writer): the run's modules are imported by
+``run_command`` only, so that ``spacecosim validate`` of built-in FMUs answers in a tenth of a second.
+"""
 
 from __future__ import annotations
 
@@ -9,15 +13,12 @@ import math
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ..checkpoint import Checkpoint, find_checkpoint, require_serializable, scenario_digest
-from ..errors import CheckpointError, LogWriteError, RunFailed, RunInterrupted, ScenarioError
-from ..execution import run_scenario
-from ..hosting import scenario_hosting
-from ..logfile import os_error_text
-from ..outcome import RunSummary
-from ..outputs import run_output_problems
-from ..scenario import Scenario, parse_override
+if TYPE_CHECKING:  # what a command needs is imported by its handler (a light --help, a fast validate)
+    from ..checkpoint import Checkpoint
+    from ..outcome import RunSummary
+    from ..scenario import Scenario
 
 EXIT_WRITE_ERROR = 74  # sysexits.h EX_IOERR: the log or the summary could not be written during the run
 
@@ -68,9 +69,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def load(args: argparse.Namespace) -> Scenario:
     """The scenario of ``args`` with its ``--set`` overrides, its built-in FMUs built if stale; an SSP package
     (``.ssp``, its unzipped folder, or a bare ``.ssd``) is imported first, its notes on stderr; a folder without a
-    system structure, or an FMU, is refused in one line (``InputKindError``): ``api.runs.load_source``, which
+    system structure, or an FMU, is refused in one line (``InputKindError``): ``sources.load_source``, which
     ``orchestrator.run`` loads through too."""
-    from ..api.runs import load_source
+    from ..scenario import parse_override
+    from ..sources import load_source
 
     overrides = dict(parse_override(text) for text in args.overrides)
     return load_source(args.scenario, overrides, fmi=args.fmi,
@@ -127,6 +129,8 @@ def write_summary_json(path: Path | None, summary: RunSummary) -> bool:
     except OSError as exc:
         with contextlib.suppress(OSError):
             staged.unlink(missing_ok=True)
+        from ..logfile import os_error_text
+
         print(f"spacecosim run: cannot write the summary to {path}: {os_error_text(exc)}; here it is:\n{text}",
               end="", file=sys.stderr)
         return False
@@ -136,6 +140,9 @@ def check_outputs(args: argparse.Namespace, default_log: bool = True) -> Scenari
     """The scenario of ``args``, with its output paths checked (orchestrator/outputs.py; the folder of the
     default log too unless ``default_log`` is false and no ``-o`` is given): one ``ScenarioError`` lists the
     problems of both."""
+    from ..errors import ScenarioError
+    from ..outputs import run_output_problems
+
     try:
         scenario, problems = load(args), []
     except ScenarioError as exc:
@@ -152,6 +159,9 @@ def check_outputs(args: argparse.Namespace, default_log: bool = True) -> Scenari
 
 
 def run_command(args: argparse.Namespace) -> int:
+    from ..errors import LogWriteError, RunFailed, RunInterrupted
+    from ..execution import run_scenario
+
     scenario = check_outputs(args)
     every_ns, resume = checkpoint_options(args, scenario)
     try:
@@ -179,6 +189,9 @@ def run_command(args: argparse.Namespace) -> int:
 
 def checkpoint_options(args: argparse.Namespace, scenario: Scenario) -> tuple[int | None, Checkpoint | None]:
     """``--checkpoint-every`` in ns and the checkpoint of ``--resume``, checked before anything runs."""
+    from ..checkpoint import find_checkpoint, require_serializable, scenario_digest
+    from ..errors import CheckpointError
+
     every_ns = None
     if args.checkpoint_every is not None:
         if not 0 < args.checkpoint_every < math.inf:
@@ -208,6 +221,8 @@ def print_warnings(summary: RunSummary, most: int = 10) -> None:
 
 
 def validate_command(args: argparse.Namespace) -> int:
+    from ..hosting import scenario_hosting
+
     scenario = check_outputs(args, default_log=False)
     sim = scenario.simulation
     stop = f"{sim.stop_ns / 1e9:g} s" if sim.stop_ns is not None else "none"

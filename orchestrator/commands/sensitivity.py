@@ -15,12 +15,17 @@ import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import Problem, ScenarioError, SweepError
-from ..resolver import BuildingResolver
 from ..scenario import COMMAND_LINE, Value, parse_override, show
-from ..studies import sensitivity as study
 from .sweep import _terminate_as_interrupt, add_engine_arguments, make_runner, resume_hint
+
+if TYPE_CHECKING:  # the study (and the sweep engine) are imported by the handler (a light --help)
+    from ..studies import sensitivity as study
+
+DEFAULT_MEMBERS = 16  # orchestrator/studies/sensitivity.py: DEFAULT_MEMBERS
+DEFAULT_RELATIVE = 1e-12  # ... DEFAULT_RELATIVE
 
 STDOUT = "-"
 SHOWN_PARAMETERS = 6  # perturbed parameters named on the terminal (all of them in --json)
@@ -34,10 +39,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "generator; report each summary output's nominal value, min, max, std, max |Δ| and relative "
                     "spread (docs/sensitivity.md).")
     parser.add_argument("scenario", type=Path, help="the scenario (TOML)")
-    parser.add_argument("-n", "--members", default=str(study.DEFAULT_MEMBERS), metavar="N",
-                        help=f"runs in the ensemble, member 0 (unperturbed) included (default {study.DEFAULT_MEMBERS})")
-    parser.add_argument("--relative", default=repr(study.DEFAULT_RELATIVE), metavar="SIZE",
-                        help=f"relative size of the perturbation (default {study.DEFAULT_RELATIVE:g})")
+    parser.add_argument("-n", "--members", default=str(DEFAULT_MEMBERS), metavar="N",
+                        help=f"runs in the ensemble, member 0 (unperturbed) included (default {DEFAULT_MEMBERS})")
+    parser.add_argument("--relative", default=repr(DEFAULT_RELATIVE), metavar="SIZE",
+                        help=f"relative size of the perturbation (default {DEFAULT_RELATIVE:g})")
     parser.add_argument("--seed", default="0", metavar="S", help="seed of the perturbations (default 0)")
     parser.add_argument("--vary", action="append", default=[], metavar="FMU.PARAM",
                         help="perturb only this parameter (a name or a pattern such as 'tether.*'); repeatable "
@@ -158,6 +163,9 @@ def write_json(path: Path, data: object) -> None:
 
 
 def sensitivity_command(args: argparse.Namespace) -> int:
+    from ..resolver import BuildingResolver
+    from ..studies import sensitivity as study
+
     problems: list[Problem] = []
     overrides = parse_overrides(args.overrides, problems)
     check_output_file(args.json, "--json", problems)

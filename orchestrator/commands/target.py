@@ -9,20 +9,17 @@ import signal
 import sys
 from pathlib import Path
 
-from ..resolver import BuildingResolver
-from ..scenario import parse_override
 from .sweep import _terminate_as_interrupt, add_engine_arguments
+
+# orchestrator/targeting/spec.py's defaults, named here so that --help imports no solver nor the sweep engine
+DEFAULT_RELATIVE_TOLERANCE = 1e-6
+DEFAULT_SCAN_POINTS = 9
+DEFAULT_MAX_ITERATIONS = 50
+DEFAULT_DIFF_STEP = 1e-4
+METHODS = ("auto", "bracket", "dogbox", "trf")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from ..targeting.spec import (
-        DEFAULT_DIFF_STEP,
-        DEFAULT_MAX_ITERATIONS,
-        DEFAULT_RELATIVE_TOLERANCE,
-        DEFAULT_SCAN_POINTS,
-        METHODS,
-    )
-
     target = subparsers.add_parser(
         "target", help="vary parameters until outputs reach goals (bracketing, differential corrector)",
         description="Vary FMU parameters within bounds until the run's outputs (their values at the end of the "
@@ -102,6 +99,8 @@ def print_result(result, stream=sys.stdout) -> None:
 
 
 def target_command(args: argparse.Namespace) -> int:
+    from ..resolver import BuildingResolver
+    from ..scenario import parse_override
     from ..targeting import TargetStatus, check_writable, target
 
     overrides = dict(parse_override(text) for text in args.overrides)

@@ -130,3 +130,23 @@ def test_a_kept_model_of_any_content_is_read_as_the_fmus_own_or_not_at_all(built
             assert variable.start is None or isinstance(variable.start, float | int | bool | str)
 
     check()
+
+
+def test_the_commands_copies_of_their_modules_names_are_those_names():
+    """The commands name a few of their modules' constants themselves (so that --help imports no study)."""
+    from orchestrator import build
+    from orchestrator.commands import build as build_command
+    from orchestrator.commands import radiation_study, sensitivity, target
+    from orchestrator.studies import radiation
+    from orchestrator.studies import sensitivity as study
+    from orchestrator.targeting import spec
+
+    copies = {"missions": radiation_study.MISSIONS, "parameter sets": radiation_study.PARAMETER_SETS,
+              "members": sensitivity.DEFAULT_MEMBERS, "relative": sensitivity.DEFAULT_RELATIVE,
+              "fmi": build_command.FMI_CHOICES["both"]}
+    originals = {"missions": tuple(radiation.MISSIONS), "parameter sets": tuple(radiation.PARAMETER_SETS),
+                 "members": study.DEFAULT_MEMBERS, "relative": study.DEFAULT_RELATIVE, "fmi": build.FMI_VERSIONS}
+    assert copies == originals
+    names = ("DEFAULT_RELATIVE_TOLERANCE", "DEFAULT_SCAN_POINTS", "DEFAULT_MAX_ITERATIONS", "DEFAULT_DIFF_STEP",
+             "METHODS")
+    assert [getattr(target, n) for n in names] == [getattr(spec, n) for n in names]
