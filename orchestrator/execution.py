@@ -22,6 +22,7 @@ import threading
 import time
 from collections.abc import Callable
 from datetime import UTC, datetime
+from functools import cache
 from importlib import metadata
 from pathlib import Path
 
@@ -30,6 +31,7 @@ from .algorithms import Algorithm, link_slaves, make_algorithm
 from .build import REPO_ROOT
 from .checkpoint import Checkpoint, scenario_digest
 from .errors import CheckpointError, FmuError, LogWriteError, RunFailed, RunInterrupted
+from .hosting import scenario_hosting
 from .logformat import format_utc
 from .manipulators import Manipulator, ScheduledEvents, TriggeredEvents
 from .observers import (
@@ -78,6 +80,21 @@ def git_revision() -> str:
         return "unknown"
 
 
+@cache
+def software_versions() -> dict[str, str]:
+    """What this process runs: the versions of spacecosim, fmpy, pythonfmu and Python, the git revision and the
+    host, for every run's log (docs/logs.md). Found once per process, when its code is loaded (a sweep's fork
+    server finds them for all its cases, orchestrator/sweep/warmup.py: a case does not start git)."""
+    return {
+        "package_version": metadata.version("spacecosim"),
+        "fmpy_version": metadata.version("fmpy"),
+        "pythonfmu_version": metadata.version("pythonfmu"),
+        "python_version": platform.python_version(),
+        "git_revision": git_revision(),
+        "host": platform.node(),
+    }
+
+
 class _StopRequests:
     """Ctrl-C and SIGTERM during a run set a flag that the loop reads after each step.
 
@@ -121,13 +138,8 @@ def _write_run_metadata(recorder: McapRecorder, scenario: Scenario) -> None:
     """The run's metadata records and attachments (layout: orchestrator/logformat.py), with the versions of
     this process and the provenance of its numerics (orchestrator/provenance.py)."""
     recorder.write_run_metadata(scenario, {
-        "package_version": metadata.version("spacecosim"),
-        "fmpy_version": metadata.version("fmpy"),
-        "pythonfmu_version": metadata.version("pythonfmu"),
-        "python_version": platform.python_version(),
-        "git_revision": git_revision(),
+        **software_versions(),
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds").replace("+00:00", "Z"),
-        "host": platform.node(),
     })
     record = provenance.gather()
     recorder.add_metadata(record.record_name, record.to_metadata())
@@ -228,10 +240,7 @@ class Execution:
         # the summary first: it reads the last outputs, and if that fails the log must say so, not "completed"
         self.observers += [SummaryObserver(self.summary, self.slaves), ProgressBar(scenario, progress)]
         resources.callback(_shutdown, self.slaves)
-        for name, instance in scenario.fmus.items():
-            self.slaves[name] = (make_slave(instance, sim, should_stop) if slave_factory is None
-                                 else slave_factory(instance))
-            self.slaves[name].instantiate()
+        self._start_slaves(slave_factory, should_stop)
         stop_s = None if sim.stop_ns is None else sim.stop_ns / NS_PER_S
         for name, instance in scenario.fmus.items():
             self.slaves[name].initialize(instance.parameters, sim.start_ns / NS_PER_S, stop_s)
@@ -272,6 +281,23 @@ class Execution:
         for observer in self.observers:
             observer.simulation_initialized(self.k, self.t_ns)
         self.summary.setup_time_s = time.perf_counter() - self.wall_start
+
+    def _start_slaves(self, slave_factory: SlaveFactory | None, should_stop: Callable[[], bool]) -> None:
+        """Create and instantiate every slave (``self.slaves`` in scenario order), hosted as
+        ``orchestrator.hosting`` plans: the workers first, so that they are forked before an FMU is loaded into
+        this process (a fork after that starts a fresh interpreter instead, orchestrator/slaves/isolated.py)."""
+        fmus = self.scenario.fmus
+        if slave_factory is not None:
+            for name, instance in fmus.items():
+                self.slaves[name] = slave_factory(instance)
+                self.slaves[name].instantiate()
+            return
+        plan = scenario_hosting(self.scenario)
+        self.slaves.update(dict.fromkeys(fmus))  # scenario order, whatever order they start in
+        for name in sorted(fmus, key=lambda n: not plan[n].in_worker):
+            self.summary.fmus[name]["hosting"] = plan[name].isolation
+            self.slaves[name] = make_slave(fmus[name], self.scenario.simulation, should_stop, plan[name])
+            self.slaves[name].instantiate()
 
     # ------------------------------------------------------------------ checkpoints
     def _check_serializable(self) -> None:
@@ -350,7 +376,7 @@ class Execution:
 
         end_ns = sim.end_ns  # stop, or without one the last step whose log time MCAP can hold
         manipulators = tuple(m.step_starting for m in self.manipulators)
-        observers = tuple(o.step_complete for o in self.observers)
+        observers = tuple(o.step_complete for o in self.observers if o.watches_steps)
         k, t_ns = self.k, self.t_ns
         try:
             while t_ns < end_ns:
@@ -449,5 +475,7 @@ class Execution:
 def _shutdown(slaves: dict[str, Slave]) -> None:
     """Terminate and free every slave; one failing does not keep the others from being freed."""
     for slave in slaves.values():
+        if slave is None:  # set-up failed before this one was created
+            continue
         with contextlib.suppress(Exception):  # the run's own error (if any) is what the user must see
             slave.shutdown()

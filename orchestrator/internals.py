@@ -11,7 +11,12 @@ loudly when the pinned fmpy or Python versions stop providing what is used here.
    script, the dask worker command: about 0.2 s a case) although no target lives there; and the ``daemon`` flag
    of the current process (``_config``), lifted while a case starts because a Dask worker is daemonic and
    multiprocessing refuses children of daemonic processes (a case process is reaped by its own parent thread).
-3. **``os._exit`` at the end of a process that loaded an FMU**: a pythonfmu FMU's shared library stays mapped
+3. **numba's compilation target and cache index** (``numba.core.registry.cpu_target``, ``FunctionCache``'s
+   index): a sweep's fork server initializes the target once and loads every compiled function numba's
+   on-disk cache holds for the functions of its preloaded modules (``initialize_numba``), so that the cases it
+   forks do not each spend 0.4–0.6 s on the target and 0.05 s on the cache at their first compiled call
+   (orchestrator/sweep/warmup.py). numba has no public call for either.
+4. **``os._exit`` at the end of a process that loaded an FMU**: a pythonfmu FMU's shared library stays mapped
    (freeing it would crash a later garbage collection), and its C++ static objects, destroyed after the
    interpreter is finalized, can corrupt the heap at exit ("corrupted double-linked list") after all work is
    done. Such a process flushes its output and ends with ``os._exit``.
@@ -25,12 +30,10 @@ loudly when the pinned fmpy or Python versions stop providing what is used here.
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
-import multiprocessing.spawn
 import os
 import sys
 import threading
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 # ----------------------------------------------------------------------------------------------- 1. fmpy
@@ -43,12 +46,12 @@ def fmpy_functions(fmu: Any) -> Mapping[str, Any]:
 
 # ----------------------------------------------------------------------------------------------- 2. multiprocessing
 
-_get_preparation_data = multiprocessing.spawn.get_preparation_data
-_start_lock = threading.Lock()
+_start_lock = threading.Lock()  # multiprocessing is imported by the first start (a command may never need it)
+_original_preparation_data: Callable[[str], dict[str, Any]] | None = None  # multiprocessing's, while patched
 
 
 def _preparation_data_without_main(name: str) -> dict[str, Any]:
-    data = _get_preparation_data(name)
+    data = _original_preparation_data(name)
     data.pop("init_main_from_name", None)
     data.pop("init_main_from_path", None)
     return data
@@ -58,7 +61,12 @@ def _preparation_data_without_main(name: str) -> dict[str, Any]:
 def starting_child_process() -> Iterator[None]:
     """Around ``Process.start()``: the child does not re-import ``__main__``, and a daemonic parent (a Dask
     worker) may start it. One start at a time (the patch is process-wide)."""
+    import multiprocessing
+    import multiprocessing.spawn
+
+    global _original_preparation_data
     with _start_lock:
+        original = _original_preparation_data = multiprocessing.spawn.get_preparation_data
         me = multiprocessing.current_process()
         daemonic = me._config.get("daemon", False)
         if daemonic:
@@ -67,12 +75,45 @@ def starting_child_process() -> Iterator[None]:
         try:
             yield
         finally:
-            multiprocessing.spawn.get_preparation_data = _get_preparation_data
+            multiprocessing.spawn.get_preparation_data = original
             if daemonic:
                 me._config["daemon"] = True
 
 
-# ----------------------------------------------------------------------------------------------- 3. process end
+# ----------------------------------------------------------------------------------------------- 3. numba
+
+
+def initialize_numba() -> int:
+    """If numba is imported: set up its CPU target (its implementation registries), then load into every
+    numba-compiled function of the loaded modules the versions that numba's on-disk cache holds for it, for this
+    CPU and this function's code (what its first call would load; nothing is compiled). The number loaded."""
+    if "numba" not in sys.modules:
+        return 0
+    from numba.core.caching import FunctionCache
+    from numba.core.dispatcher import Dispatcher
+    from numba.core.registry import cpu_target
+
+    cpu_target.target_context.refresh()
+    modules = [m for name, m in list(sys.modules.items()) if m is not None and name.partition(".")[0] != "numba"]
+    functions = {id(f): f for m in modules for f in list(vars(m).values()) if isinstance(f, Dispatcher)}
+    loaded = 0
+    for function in functions.values():
+        try:
+            cache = FunctionCache(function.py_func)
+            index = cache._cache_file._load_index()
+            codegen = function.targetctx.codegen()
+            signatures = [key[0] for key in index if key == cache._index_key(key[0], codegen)]
+        except Exception:  # noqa: BLE001 - a function numba cannot cache, an unreadable index: left to its call
+            continue
+        if signatures:
+            function.enable_caching()
+            for signature in signatures:
+                function.compile(signature)
+                loaded += 1
+    return loaded
+
+
+# ----------------------------------------------------------------------------------------------- 4. process end
 
 _FMUS_LOADED = False
 

@@ -22,6 +22,7 @@ writes itself (``/events``). docs/orchestrator.md lists what a user gets for eac
 
 from __future__ import annotations
 
+import contextlib
 import fnmatch
 import math
 import os
@@ -33,10 +34,9 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
-from fmpy import read_model_description
-
 from .archives import ArchiveError
 from .archives import verify as verify_archive
+from .build import build_dir
 from .compose import APPENDED_ARRAYS, COMMAND_LINE, Composed, apply_overrides, compose, parse_override
 from .errors import BuildError, Problem, ScenarioError, SpacecosimError
 from .logformat import fmu_topic, reserved_topics
@@ -61,14 +61,16 @@ INTEGER_RANGES = ({"Integer": INT32} | {f"Int{bits}": (-(2 ** (bits - 1)), 2 ** 
                   | {f"UInt{bits}": (0, 2**bits - 1) for bits in _BITS})
 FLOAT32_MAX = 3.4028234663852886e38
 ALGORITHMS = ("jacobi", "gauss-seidel")
+MAX_SCHEDULE = 100_000  # the longest common period of step multiples the algorithms schedule [macro steps]
 # The default log file is "<name>-<YYYYmmddTHHMMSS>[-<n>].mcap" (execution.default_log_path): with a suffix of
 # at most 26 bytes ("-20100301T000000-9999.mcap") a name of this many bytes fits a 255-byte file name.
 NAME_MAX_BYTES = 255 - len("-20100301T000000-9999.mcap")
 CHUNK_SIZE_BYTES = (1024, 64 * 1024 * 1024)  # the MCAP writer reserves a chunk's buffer at once
 EPOCH_PARAMETER = "epoch_utc"  # set from [simulation] epoch when an FMU declares it
 Value = float | int | bool | str
-ISOLATIONS = ("process", "none")  # an FMU in a worker process of its own, or in the master's (docs/orchestrator.md)
-DEFAULT_ISOLATION = "process"
+HOSTINGS = ("process", "none")  # an FMU in a worker process of its own, or in the master's (docs/orchestrator.md)
+ISOLATIONS = ("auto", *HOSTINGS)  # [simulation] isolation: "auto" chooses per FMU (orchestrator/hosting.py)
+DEFAULT_ISOLATION = "auto"
 
 SIMULATION_KEYS = {"name", "epoch", "start", "stop", "stop_when", "step", "algorithm", "description", "on_nonfinite",
                    "step_control", "event_tolerance", "isolation", "step_timeout"}
@@ -141,7 +143,7 @@ class FmuInstance:
     model: FmuModel
     step_multiple: int
     parameters: Mapping[str, Value]
-    isolation: str | None = None  # "process" | "none"; None: the run's ([simulation] isolation)
+    isolation: str | None = None  # "process" | "none" (HOSTINGS); None: the run's policy ([simulation] isolation)
     python: str | None = None  # the worker's interpreter (absolute path); None: the master's
     step_timeout_s: float | None = None  # wall time one FMI call may take [s]; None: the run's
 
@@ -233,7 +235,7 @@ class Simulation:
     on_nonfinite: str = "warn"  # warn | stop | ignore (a NaN or infinite output)
     step_control: StepControl | None = None  # [simulation.step_control]: adaptive steps (orchestrator.stepcontrol)
     event_tolerance_ns: int | None = None  # stop_when located by bisection to this (needs FMU state)
-    isolation: str = DEFAULT_ISOLATION  # for every FMU that does not say otherwise
+    isolation: str = DEFAULT_ISOLATION  # "auto" | "process" | "none": for every FMU that does not say otherwise
     step_timeout_s: float | None = None  # wall time one FMI call may take [s]; None: no limit
 
     @property
@@ -284,12 +286,108 @@ class Scenario:
 # ----------------------------------------------------------------------------------------------- reading
 
 
+MODEL_CACHE_SUFFIX = ".model.json"  # beside a built FMU: what read_fmu_model read from it (format below)
+MODEL_CACHE_FORMAT = 1
+
+
 def read_fmu_model(path: Path) -> FmuModel:
     """Read what the orchestrator needs from an FMI 2.0 or 3.0 co-simulation FMU's model description.
 
     FMI 3.0 variables the master cannot exchange (arrays, Binary, Clock) are left out of ``variables`` and
     named in ``unsupported``, so that a scenario using one is told why.
+
+    An FMU in the build folder (``build.build_dir``: the built-in FMUs) is read once: what was read is kept
+    beside it (``<name>.fmu.model.json``, for the file's size and modification time), so that validating a
+    scenario of built-in FMUs needs neither fmpy nor numpy (``spacecosim validate`` in a tenth of a second).
     """
+    path = Path(path)
+    cache = _model_cache_file(path)
+    if cache is not None:
+        model = _cached_model(path, cache)
+        if model is not None:
+            return model
+    model = _read_model_description(path)
+    if cache is not None:
+        _write_model_cache(model, cache)
+    return model
+
+
+def _model_cache_file(path: Path) -> Path | None:
+    """Where the model of an FMU in the build folder is kept; None for any other FMU."""
+    try:
+        folder = build_dir().resolve()
+        resolved = path.resolve()
+    except (OSError, ValueError):
+        return None
+    return resolved.with_name(resolved.name + MODEL_CACHE_SUFFIX) if resolved.is_relative_to(folder) else None
+
+
+def _stamp(path: Path) -> list[int]:
+    status = path.stat()
+    return [status.st_size, status.st_mtime_ns]
+
+
+_START_TYPES = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool, "String": str}
+
+
+def _cached_model(path: Path, cache: Path) -> FmuModel | None:
+    """The model kept in ``cache`` if it was read from this very file (same size and time) and is whole (every
+    value of its type), else None."""
+    import json
+
+    try:
+        data = json.loads(cache.read_text(encoding="utf-8"))
+        if data["format"] != MODEL_CACHE_FORMAT or data["stamp"] != _stamp(path):
+            return None
+        variables = {}
+        for entry in data["variables"]:
+            name, vr, kind, causality, variability, unit, description, start, si, fmi_type = entry
+            if not (all(isinstance(x, str) for x in (name, causality, variability, unit, description, fmi_type))
+                    and type(vr) is int and kind in _START_TYPES
+                    and (start is None or type(start) is _START_TYPES[kind])
+                    and (si is None or (len(si) == 3 and all(type(x) in (int, float) for x in si[:2])
+                                        and all(isinstance(k, str) and type(e) is int for k, e in si[2].items())))):
+                return None
+            si = None if si is None else (si[0], si[1], dict(si[2]))
+            variables[name] = Variable(name, vr, kind, causality, variability, unit, description, start, si, fmi_type)
+        texts = [data[k] for k in ("model_name", "model_identifier", "guid", "generation_tool", "version",
+                                   "fmi_version")]
+        flags = [data["can_get_and_set_state"], data["can_serialize_state"]]
+        unsupported = data["unsupported"]
+        if not (all(isinstance(x, str) for x in texts) and all(type(x) is bool for x in flags)
+                and all(isinstance(k, str) and isinstance(v, str) for k, v in unsupported.items())):
+            return None
+        return FmuModel(path, *texts[:5], variables, *flags, texts[5], dict(unsupported))
+    except (OSError, ValueError, KeyError, TypeError, IndexError, AttributeError, RecursionError):
+        return None  # none yet, or damaged: read the FMU again
+
+
+def _write_model_cache(model: FmuModel, cache: Path) -> None:
+    """Keep ``model`` beside its FMU (written whole or not at all; a folder that cannot be written keeps none)."""
+    import json
+    import threading
+
+    data = {"format": MODEL_CACHE_FORMAT, "stamp": _stamp(model.path), "model_name": model.model_name,
+            "model_identifier": model.model_identifier, "guid": model.guid, "generation_tool": model.generation_tool,
+            "version": model.version, "can_get_and_set_state": model.can_get_and_set_state,
+            "can_serialize_state": model.can_serialize_state, "fmi_version": model.fmi_version,
+            "unsupported": dict(model.unsupported),
+            "variables": [[v.name, v.value_reference, v.type, v.causality, v.variability, v.unit, v.description,
+                           v.start, None if v.si is None else [v.si[0], v.si[1], v.si[2]], v.fmi_type]
+                          for v in model.variables.values()]}
+    temporary = cache.with_name(f"{cache.name}.{os.getpid()}-{threading.get_ident()}.tmp")
+    try:
+        temporary.write_text(json.dumps(data), encoding="utf-8")
+        os.replace(temporary, cache)
+    except OSError:
+        with contextlib.suppress(OSError):
+            temporary.unlink()
+
+
+def _read_model_description(path: Path) -> FmuModel:
+    """``read_fmu_model`` from the FMU itself (fmpy's model description reader)."""
+    from fmpy import read_model_description  # fmpy imports numpy: only when an FMU must be read
+
     verify_archive(path)  # every member's name, method, size and CRC (orchestrator/archives.py)
     description = read_model_description(str(path), validate=False)
     if description.coSimulation is None:
@@ -484,7 +582,7 @@ class _Checker:
             description = ""
         if epoch is not None:
             self.log_time_range(epoch, start_ns, stop_ns, step_ns)
-        isolation = self.isolation(table.get("isolation", DEFAULT_ISOLATION), "simulation.isolation")
+        isolation = self.isolation(table.get("isolation", DEFAULT_ISOLATION), "simulation.isolation", ISOLATIONS)
         step_timeout_s = self.step_timeout(table.get("step_timeout"), "simulation.step_timeout")
         self.start_ns, self.stop_ns, self.step_ns = start_ns, stop_ns, step_ns  # also for later checks
         if None in (name, epoch, start_ns, step_ns):
@@ -569,10 +667,10 @@ class _Checker:
         return value
 
     # -- isolation (simulation and fmus)
-    def isolation(self, value: Any, key: str) -> str | None:
-        if value is None or value in ISOLATIONS:
+    def isolation(self, value: Any, key: str, known: Sequence[str] = HOSTINGS) -> str | None:
+        if value is None or (isinstance(value, str) and value in known):
             return value
-        self.problem(key, f"must be one of {', '.join(repr(i) for i in ISOLATIONS)}, got {show(value)}")
+        self.problem(key, f"must be one of {', '.join(repr(i) for i in known)}, got {show(value)}")
         return None
 
     def step_timeout(self, value: Any, key: str) -> float | None:
@@ -717,8 +815,6 @@ class _Checker:
 
     def schedule_period(self, instances: Mapping[str, FmuInstance]) -> None:
         """The master precomputes which FMUs step at k mod lcm(step multiples): that period must be schedulable."""
-        from .algorithms import MAX_SCHEDULE  # algorithms imports this module (Connection)
-
         period = 1
         for name, instance in instances.items():
             period = math.lcm(period, instance.step_multiple)
@@ -1058,7 +1154,8 @@ def _with_epoch(instance: FmuInstance, epoch: datetime) -> FmuInstance:
 
 
 def effective_isolation(instance: FmuInstance, run_isolation: str) -> str:
-    """How an FMU is hosted: its own ``isolation``, else "process" when it names an interpreter, else the run's."""
+    """An FMU's own ``isolation``, else "process" when it names an interpreter, else the run's policy ("auto" is
+    decided per FMU by orchestrator/hosting.py, which never puts an FMU with a ``step_timeout`` in the master)."""
     return instance.isolation or ("process" if instance.python else run_isolation)
 
 
