@@ -97,7 +97,8 @@ def real_time(speed: float) -> str:
     return f" ({speed:,.0f}× real time)" if speed >= 100 else f" ({speed:.3g}× real time)"
 
 
-def print_summary(summary: RunSummary, scenario: Scenario, stream=sys.stdout) -> None:
+def print_summary(summary: RunSummary, scenario: Scenario, stream=None) -> None:
+    stream = sys.stdout if stream is None else stream  # the stdout of the call, not of the import
     wall = summary.wall_time_s
     print(f"{summary.scenario}: {summary.status} — {summary.message}", file=stream)
     print(f"  simulated {duration(summary.sim_end_s - summary.sim_start_s)} in {summary.steps} steps, "

@@ -82,7 +82,8 @@ def execute(plan: SweepPlan, args: argparse.Namespace, checkpoint_every_ns: int 
                      case_timeout_s=args.case_timeout, checkpoint_every_ns=checkpoint_every_ns)
 
 
-def print_report(report: SweepReport, stream=sys.stdout) -> None:
+def print_report(report: SweepReport, stream=None) -> None:
+    stream = sys.stdout if stream is None else stream  # the stdout of the call, not of the import
     failed = report.failures
     print(f"sweep {report.name}: {len(report.results)} case(s): {report.ok} ok, {len(failed)} failed, "
           f"{report.skipped} already done, {report.ran} run in {report.wall_time_s:.1f} s ({report.runner})"

@@ -64,8 +64,9 @@ def _number(value: float | None) -> str:
     return "no value" if value is None else f"{value:#.5g}"
 
 
-def print_result(result, stream=sys.stdout) -> None:
+def print_result(result, stream=None) -> None:
     """The result as a user reads it: status and why, the solution (or the closest point), the runs."""
+    stream = sys.stdout if stream is None else stream  # the stdout of the call, not of the import
     print(f"{result.scenario}: {result.status} — {result.message}", file=stream)
     print(f"  method: {result.method}", file=stream)
     solution = result.solution

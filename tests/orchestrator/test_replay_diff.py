@@ -14,6 +14,7 @@ import contextlib
 import io
 import json
 import math
+import os
 from pathlib import Path
 
 import pytest
@@ -260,25 +261,30 @@ def test_provenance_differences_are_informational(runs, tmp_path):
         pytest.skip("OPENBLAS_CORETYPE=Nehalem names an x86-64 kernel")
     scenario = runs("ref").with_suffix(".toml")
     log = tmp_path / "nehalem.mcap"
-    done = run_cli("run", scenario, "--log", log, "-q", env={"OPENBLAS_CORETYPE": "Nehalem",
-                                                             "OPENBLAS_NUM_THREADS": "1"})
+    # another kernel and thread count than this process's (the suite may itself run under OPENBLAS_CORETYPE)
+    kernel = "Sandybridge" if os.environ.get("OPENBLAS_CORETYPE", "").lower() == "nehalem" else "Nehalem"
+    threads = "2" if os.environ.get("OPENBLAS_NUM_THREADS") == "1" else "1"
+    other = {"OPENBLAS_CORETYPE": kernel, "OPENBLAS_NUM_THREADS": threads}
+    done = run_cli("run", scenario, "--log", log, "-q", env=other)
     assert done.returncode == 0, done.stderr
     code, result = _diff(runs("ref"), log)
     assert code == 0 and result["equal"]
     # what the FMUs' processes load, seen independently: numpy and scipy.linalg imported, same environment
     seen = run_python("import json, numpy, scipy.linalg, threadpoolctl; print(json.dumps(threadpoolctl."
-                      "threadpool_info()))", env={"OPENBLAS_CORETYPE": "Nehalem", "OPENBLAS_NUM_THREADS": "1"})
+                      "threadpool_info()))", env=other)
     with open_log(log) as recorded:
         assert sorted(recorded.provenance.threadpools, key=lambda e: e["filepath"]) == sorted(
             json.loads(seen.stdout), key=lambda e: e["filepath"])
     provenance = {d["what"]: d["b"] for d in result["provenance"]}
-    assert provenance["$OPENBLAS_CORETYPE"] == "Nehalem" and provenance["$OPENBLAS_NUM_THREADS"] == "1"
-    assert provenance["blas in numpy.libs kernel"].lower() == "nehalem"
-    assert provenance["blas in numpy.libs threads"] == 1
+    assert provenance["$OPENBLAS_CORETYPE"] == kernel and provenance["$OPENBLAS_NUM_THREADS"] == threads
+    assert provenance["blas in numpy.libs kernel"].lower() == kernel.lower()
+    assert provenance["blas in numpy.libs threads"] == int(threads)
     code, out, _ = _cli("replay", "info", log)
-    assert code == 0 and "kernel Nehalem, 1 thread (pthreads)" in out and "OPENBLAS_CORETYPE=Nehalem" in out
+    plural = "thread" if threads == "1" else "threads"
+    assert code == 0 and f"kernel {kernel}, {threads} {plural} (pthreads)" in out
+    assert f"OPENBLAS_CORETYPE={kernel}" in out
     code, out, _ = _cli("replay", "info", log, "--json")
-    assert json.loads(out)["provenance"]["environment"] == {"OPENBLAS_CORETYPE": "Nehalem", "OPENBLAS_NUM_THREADS": "1"}
+    assert json.loads(out)["provenance"]["environment"] == other
     code, out, _ = _cli("replay", "diff", runs("ref"), log)
     assert "provenance that differs (informational)" in out and "EQUAL" in out
 

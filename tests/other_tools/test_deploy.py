@@ -120,7 +120,8 @@ def test_fmus_deploy_into_a_fresh_environment_and_run_there_as_here(version, pyt
     assert done.returncode == 0, done.stderr[-3000:]
     # fmpy brings numpy; helio also needs pyerfa and lamberthub: before deploying, it cannot start
     before = simulate(venv / "bin" / "fmpy", built_fmu("helio"), "helio", tmp_path / "before.csv", "--debug-logging")
-    assert before.returncode != 0 and "No module named 'erfa'" in before.stdout + before.stderr
+    said = before.stdout + before.stderr  # the FMU names what is missing and how to install it (spacecosim_fmukit.host)
+    assert before.returncode != 0 and "(module 'erfa')" in said and "pythonfmu deploy" in said, said[-3000:]
     for name in sorted(STANDALONE):
         done = subprocess.run([str(host), "-m", "pythonfmu", "deploy", "-f", str(built_fmu(name))],
                               capture_output=True, text=True, env=CLEAN_ENV, timeout=900)
