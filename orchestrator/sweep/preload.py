@@ -1,8 +1,9 @@
 """What a sweep's fork server imports before it forks the cases (its *preload*): the work every case would
 otherwise repeat, done once per sweep process or Dask worker.
 
-- ``BASE``: the orchestrator's heavy modules and the third-party ones every FMU of the project uses (fmpy,
-  mcap, numpy, pythonfmu's runtime, scipy's integrators and solvers, threadpoolctl for the log's provenance);
+- ``BASE``: the orchestrator's heavy modules and the third-party ones the FMUs of the project use (fmpy, mcap,
+  numpy, pythonfmu's runtime, scipy's root finders, threadpoolctl for the log's provenance; scipy's integrators
+  no longer: the tether FMU integrates with its own DOP853);
 - the top-level modules of every distribution the sweep's FMUs declare in ``resources/requirements.txt``
   that is one of the project's own dependencies (pyproject.toml): the helio FMU's ``lamberthub`` (which
   imports numba, 0.3 s) and ``pyerfa`` (``erfa``). Only names, never an FMU's own modules (those are bundled
@@ -25,7 +26,7 @@ from ..build import _distribution_name, _module_distributions, project_dependenc
 from ..scenario import Scenario
 
 BASE = ("orchestrator.sweep.child", "orchestrator.execution", "fmpy", "fmpy.fmi2", "mcap.writer", "numpy",
-        "pythonfmu", "pythonfmu.fmi2slave", "scipy.integrate", "scipy.optimize", "threadpoolctl")
+        "pythonfmu", "pythonfmu.fmi2slave", "scipy.optimize", "threadpoolctl")
 WARM_UP = "orchestrator.sweep.warmup"
 REQUIREMENTS = "resources/requirements.txt"
 
