@@ -17,11 +17,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..errors import Problem, ScenarioError, SweepError
-from ..scenario import COMMAND_LINE, Value, parse_override, show
 from .sweep import _terminate_as_interrupt, add_engine_arguments, make_runner, resume_hint
 
-if TYPE_CHECKING:  # the study (and the sweep engine) are imported by the handler (a light --help)
+if TYPE_CHECKING:  # the study, the sweep engine, the scenario are imported by the handler (a light --help)
+    from ..errors import Problem
+    from ..scenario import Value
     from ..studies import sensitivity as study
 
 DEFAULT_MEMBERS = 16  # orchestrator/studies/sensitivity.py: DEFAULT_MEMBERS
@@ -75,6 +75,8 @@ def _nominal(value: Value | None) -> str:
         return "—"
     if isinstance(value, float):
         return f"{value:.12g}"
+    from ..scenario import show
+
     return show(value) if isinstance(value, str) else str(value)
 
 
@@ -127,6 +129,9 @@ def report_line(result: study.SensitivityResult) -> str:
 
 
 def parse_overrides(texts: Sequence[str], problems: list[Problem]) -> dict[str, Value]:
+    from ..errors import ScenarioError
+    from ..scenario import parse_override
+
     overrides: dict[str, Value] = {}
     for text in texts:
         try:
@@ -140,6 +145,9 @@ def parse_overrides(texts: Sequence[str], problems: list[Problem]) -> dict[str, 
 
 def check_output_file(path: Path | None, option: str, problems: list[Problem]) -> None:
     """A file the command writes at the end: refused now if it names a folder (nothing would be written)."""
+    from ..errors import Problem
+    from ..scenario import COMMAND_LINE
+
     if path is None or str(path) == STDOUT:
         return
     try:
@@ -163,7 +171,9 @@ def write_json(path: Path, data: object) -> None:
 
 
 def sensitivity_command(args: argparse.Namespace) -> int:
+    from ..errors import Problem, SweepError
     from ..resolver import BuildingResolver
+    from ..scenario import COMMAND_LINE
     from ..studies import sensitivity as study
 
     problems: list[Problem] = []
