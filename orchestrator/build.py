@@ -269,9 +269,10 @@ def write_bytecode(fmu_path: Path) -> None:
     """Add the compiled bytecode of the FMU's own Python modules in ``resources/`` for this interpreter
     (``__pycache__/<module>.<cache tag>.pyc``, PEP 3147), checked against its source by hash (PEP 552): a host
     unzips an FMU afresh for every instance, so without it the interpreter compiles the FMU's modules at every
-    instantiation (20–40 ms an FMU; a sweep's case pays it for each of its FMUs). Another Python version
-    ignores them; an edited source makes Python compile it again (the hash no longer matches). Not for the
-    copy of pythonfmu that pythonfmu bundles: a host with pythonfmu installed imports its own."""
+    instantiation (30–35 ms an FMU on a loaded 2-core machine; a sweep's case pays it for each of its FMUs).
+    Another Python version ignores them; an edited source makes Python compile it again (the hash no longer
+    matches). Not for the copy of pythonfmu that pythonfmu bundles: a host with pythonfmu installed imports its
+    own."""
     tag = sys.implementation.cache_tag
     if tag is None:  # an interpreter that caches no bytecode
         return
