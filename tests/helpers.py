@@ -52,9 +52,12 @@ def run_python(code: str, *, timeout_s: float = 600, cwd: Path | None = None,
 
 def run_cli(*args: str, timeout_s: float = 600, cwd: Path | None = None,
             env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    """Run ``spacecosim ARGS...`` (as ``python -m orchestrator``) in a subprocess."""
-    return subprocess.run([sys.executable, "-m", "orchestrator", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout_s, cwd=cwd or REPO_ROOT, env={**os.environ, **(env or {})})
+    """Run ``spacecosim ARGS...`` (as ``python -m orchestrator``) in a subprocess: one forked from a warm
+    interpreter that has imported the CLI and done nothing else (tests/warm_cli.py), 0.5 s less a call."""
+    import warm_cli
+
+    return warm_cli.run_cli(list(map(str, args)), timeout_s=timeout_s, cwd=cwd or REPO_ROOT,
+                            env={**os.environ, **(env or {})})
 
 
 def read_log_messages(path: Path) -> list[tuple[str, int, dict]]:
