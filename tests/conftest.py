@@ -6,10 +6,15 @@ tests may load it in the pytest process; tests of the built-in physics FMUs run 
 
 from __future__ import annotations
 
+import fcntl
+import hashlib
+import json
+import os
 import shutil
 import subprocess
 import zipfile
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from helpers import run_cli, run_python
@@ -45,6 +50,54 @@ def built_fmu():
 
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
+
+
+# ----------------------------------------------------------------------------------------------- shared results
+
+
+@pytest.fixture(scope="session")
+def shared_result(tmp_path_factory):
+    """A function ``(key, compute) -> value``: ``compute()`` (JSON data) runs once for the whole test run, in
+    whichever pytest-xdist worker asks first; the others wait for it and read its value (a file in the run's
+    shared temporary folder, written under a lock). Without xdist, once per session."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER")
+    folder = (tmp_path_factory.getbasetemp().parent if worker else tmp_path_factory.getbasetemp()) / "shared"
+    folder.mkdir(exist_ok=True)
+
+    def get(key: str, compute):
+        path = folder / f"{hashlib.sha256(key.encode()).hexdigest()[:24]}.json"
+        with open(path.with_suffix(".lock"), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if path.exists():
+                return json.loads(path.read_text())
+            value = compute()
+            path.with_suffix(".tmp").write_text(json.dumps(value))
+            path.with_suffix(".tmp").replace(path)
+            return value
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def run_summary(shared_result, tmp_path_factory):
+    """``run_summary(scenario, *overrides)``: ``spacecosim run SCENARIO --no-record -q --summary-json FILE --set
+    OVERRIDE...`` (the default hosting, in a subprocess), run once for the whole test run however many tests read
+    it (the full-length demo takes 10–20 s); a namespace with ``returncode``, ``stderr`` and ``summary`` (the
+    parsed JSON, or None)."""
+    folder = tmp_path_factory.mktemp("run-summaries")
+
+    def run(scenario, *overrides: str) -> SimpleNamespace:
+        def compute():
+            summary_file = folder / f"{hashlib.sha256(key.encode()).hexdigest()[:16]}.json"
+            sets = [arg for text in overrides for arg in ("--set", text)]
+            done = run_cli("run", scenario, "--no-record", "-q", "--summary-json", summary_file, *sets)
+            summary = json.loads(summary_file.read_text()) if done.returncode == 0 else None
+            return {"returncode": done.returncode, "stderr": done.stderr, "summary": summary}
+
+        key = json.dumps(["run", str(Path(scenario).resolve()), *overrides])
+        return SimpleNamespace(**shared_result(key, compute))
+
+    return run
 
 
 @pytest.fixture(scope="session")

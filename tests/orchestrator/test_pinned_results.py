@@ -6,7 +6,8 @@ by the code of commit 011e908 (before the issue-11 refactor). The comparison is 
 shortest repr, which round-trips bit for bit). The independent checks of these numbers against the notes are in
 tests/physics (Table 1, the dose figures) and tests/orchestrator/test_table1.py; this test only guards stability.
 
-Each case runs in its own subprocess: built physics FMUs never load in the pytest process (tests/helpers.py).
+Each case runs in its own subprocess: built physics FMUs never load in the pytest process (tests/helpers.py);
+once for the whole test run (``run_summary``, tests/conftest.py: the SSP round trips read the same runs).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import math
 from pathlib import Path
 
 import pytest
-from helpers import REPO_ROOT, run_cli
+from helpers import REPO_ROOT
 
 PINNED = json.loads((Path(__file__).resolve().parents[1] / "fixtures" / "pinned" / "summaries.json").read_text())
 
@@ -28,16 +29,13 @@ def _same(recorded, now) -> bool:
 
 
 @pytest.mark.parametrize("case", sorted(PINNED))
-def test_shipped_scenario_results_are_unchanged(case, tmp_path, built_fmu):
+def test_shipped_scenario_results_are_unchanged(case, run_summary, built_fmu):
     for name in ("tether", "tps", "radiation", "helio"):
         built_fmu(name)
     pinned = PINNED[case]
-    summary_file = tmp_path / "summary.json"
-    sets = [arg for text in pinned["set"] for arg in ("--set", text)]
-    done = run_cli("run", REPO_ROOT / pinned["scenario"], "--no-record", "-q", "--summary-json", summary_file,
-                   *sets)
+    done = run_summary(REPO_ROOT / pinned["scenario"], *pinned["set"])  # one run for every test that reads it
     assert done.returncode == 0, done.stderr
-    summary = json.loads(summary_file.read_text())
+    summary = done.summary
     assert (summary["status"], summary["message"]) == (pinned["status"], pinned["message"])
     assert summary["statistics"]["steps"] == pinned["steps"]
     assert summary["statistics"]["sim_end_s"] == pinned["sim_end_s"]

@@ -322,19 +322,18 @@ ROUND_TRIPS = {  # shipped scenario -> overrides (shortened where the whole run 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n.startswith("rlv") else n
                                   for n in sorted(ROUND_TRIPS)])  # rlv: 20 s (a day and more of 2 s steps)
-def test_export_import_round_trip_gives_the_identical_run(tmp_path, name):
+def test_export_import_round_trip_gives_the_identical_run(tmp_path, name, run_summary):
     scenario = REPO_ROOT / "scenarios" / name
     sets = [x for o in ROUND_TRIPS[name] for x in ("--set", o)]
     package = tmp_path / "exported.ssp"
     done = run_cli("export-ssp", scenario, *sets, "-o", package)
     assert done.returncode == 0, done.stderr
-    summaries = []
-    for source, extra in ((scenario, sets), (package, [])):
-        out = tmp_path / f"{source.suffix[1:]}.json"
-        done = run_cli("run", source, *extra, "--no-record", "-q", "--summary-json", out)
-        assert done.returncode == 0, done.stderr
-        summaries.append(json.loads(out.read_text()))
-    ours, back = summaries
+    scenario_run = run_summary(scenario, *ROUND_TRIPS[name])  # shared with test_pinned_results.py (conftest.py)
+    assert scenario_run.returncode == 0, scenario_run.stderr
+    out = tmp_path / "ssp.json"
+    done = run_cli("run", package, "--no-record", "-q", "--summary-json", out)
+    assert done.returncode == 0, done.stderr
+    ours, back = scenario_run.summary, json.loads(out.read_text())
     assert (back["status"], back["message"], back["statistics"]["steps"]) == \
            (ours["status"], ours["message"], ours["statistics"]["steps"])
     assert back["outputs"] == ours["outputs"]  # every FMU output at the end, exactly
