@@ -22,7 +22,12 @@ from test_fmpy import STANDALONE
 from orchestrator.build import REQUIREMENTS_ENTRY, builtin_sources, project_dependencies, requirements
 
 VERSIONS = ("3.10", "3.11", "3.12", "3.13")
-CLEAN_ENV = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
+# A user's environment: none of this venv's Python variables, Python's default of writing bytecode caches on
+# import; pip installs without compiling every module of numpy, scipy and numba up front (PIP_NO_COMPILE=0 is
+# pip's spelling of compile = false; a third of its CPU time, and modules are compiled on import instead).
+CLEAN_ENV = {k: v for k, v in os.environ.items()
+             if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV", "PYTHONDONTWRITEBYTECODE")}
+CLEAN_ENV["PIP_NO_COMPILE"] = "0"
 REQUIRES_PYTHON = (3, 11)  # pyproject.toml's requires-python (the FMUs' code uses datetime.UTC, new in 3.11)
 
 
@@ -82,17 +87,21 @@ def ran(done: subprocess.CompletedProcess, output: Path) -> bool:
             and output.stat().st_size > 0)
 
 
-@pytest.fixture(scope="module")
-def results_here(tmp_path_factory, built_fmu) -> dict[str, str]:
-    """Each standalone FMU's ``fmpy simulate`` result in this project's venv (the same for every host)."""
-    folder = tmp_path_factory.mktemp("here")
-    results = {}
-    for name in sorted(STANDALONE):
-        here = folder / f"{name}-here.csv"
-        done = simulate(REPO_ROOT / ".venv" / "bin" / "fmpy", built_fmu(name), name, here)
-        assert ran(done, here), done.stderr[-3000:]
-        results[name] = here.read_text()
-    return results
+@pytest.fixture(scope="session")
+def results_here(tmp_path_factory, built_fmu, shared_result) -> dict[str, str]:
+    """Each standalone FMU's ``fmpy simulate`` result in this project's venv (the same for every host), computed
+    once for the whole test run (``shared_result``: the hosts' tests run on several pytest-xdist workers)."""
+    def compute() -> dict[str, str]:
+        folder = tmp_path_factory.mktemp("here")
+        results = {}
+        for name in sorted(STANDALONE):
+            here = folder / f"{name}-here.csv"
+            done = simulate(REPO_ROOT / ".venv" / "bin" / "fmpy", built_fmu(name), name, here)
+            assert ran(done, here), done.stderr[-3000:]
+            results[name] = here.read_text()
+        return results
+
+    return shared_result("test_deploy.results_here", compute)
 
 
 @pytest.mark.slow
