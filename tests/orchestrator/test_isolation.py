@@ -87,6 +87,29 @@ def _wait_until(condition, timeout_s: float = 60.0) -> None:
         time.sleep(0.05)
 
 
+def _hanging(pid: int) -> bool:
+    """True once a process under ``pid`` sleeps in a step: the test FMUs hang in a sleep loop (the Python one in
+    time.sleep, the native one in sleep(3)), and nothing else of a run sleeps (a waiting worker blocks in read, a
+    master in poll). Read from each thread's kernel wait channel (/proc/PID/task/TID/wchan)."""
+    found, todo = [], [pid]
+    while todo:
+        found += (more := [child for parent in todo for child in _children(parent)])
+        todo = more
+    for process in found:
+        try:
+            if any("nanosleep" in (task / "wchan").read_text() for task in Path(f"/proc/{process}/task").iterdir()):
+                return True
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+    return False
+
+
+def _wait_for_a_chunk(log: Path) -> None:
+    """Until the run has stepped: its log holds a chunk of messages (more than 16 KiB: the header written at the
+    start is under 2 KiB, one 256 KiB chunk of the oscillator's messages about 140 KiB zstd-compressed)."""
+    _wait_until(lambda: log.exists() and log.stat().st_size > 16 * 1024)
+
+
 # ----------------------------------------------------------------------------------------------- faults
 
 
@@ -142,7 +165,7 @@ def test_a_signal_interrupts_a_hanging_fmu_at_once_and_the_log_is_finished(oscil
     process = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(path), "--log", str(log), "-q"],
                                cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _wait_until(lambda: len(_children(process.pid)) == 2)
-    time.sleep(1.0)  # the run reaches the hanging step
+    _wait_until(lambda: _hanging(process.pid))  # the run reaches the hanging step
     workers = _children(process.pid)
     sent = time.monotonic()
     process.send_signal(signum)
@@ -162,7 +185,7 @@ def test_a_worker_killed_from_outside_is_reported_with_its_signal(oscillator, tm
     process = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(path), "--log", str(log), "-q"],
                                cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _wait_until(lambda: len(_children(process.pid)) == 2)
-    time.sleep(1.0)
+    _wait_for_a_chunk(log)
     os.kill(_children(process.pid)[0], signal.SIGKILL)
     _, err = process.communicate(timeout=60)
     assert process.returncode == 1, err
@@ -180,7 +203,7 @@ def test_workers_do_not_outlive_a_master_killed_by_sigkill(oscillator, tmp_path)
     process = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(path), "--no-record", "-q"],
                                cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     _wait_until(lambda: len(_children(process.pid)) == 2)
-    time.sleep(1.0)
+    _wait_until(lambda: _hanging(process.pid))
     workers = _children(process.pid)
     process.kill()
     process.wait(timeout=30)
@@ -528,7 +551,7 @@ def test_an_isolated_fmi3_fmu_whose_worker_is_killed_is_a_named_error_and_the_lo
     process = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(path), "--log", str(log), "-q"],
                                cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _wait_until(lambda: len(_children(process.pid)) == 2)
-    time.sleep(1.0)
+    _wait_for_a_chunk(log)
     os.kill(_worker_with("sc_native_linear3", _children(process.pid)), signal.SIGKILL)
     _, err = process.communicate(timeout=60)
     assert process.returncode == 1, err
@@ -662,7 +685,7 @@ def test_sigterm_to_a_sweep_interrupts_a_hanging_case_which_finishes_its_log(tmp
                              stderr=subprocess.PIPE, text=True)
     log = tmp_path / "out" / "hangs.mcap"
     _wait_until(lambda: log.exists() and log.stat().st_size > 0)
-    time.sleep(2.0)  # the case reaches its hanging step
+    _wait_until(lambda: _hanging(sweep.pid))  # the case reaches its hanging step
     sent = time.monotonic()
     sweep.send_signal(signal.SIGTERM)
     _, err = sweep.communicate(timeout=60)
