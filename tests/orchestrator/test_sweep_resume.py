@@ -107,7 +107,9 @@ def interrupted_then_resumed(tmp_path: Path, path: Path, marker: Path, *engine: 
     """A sweep whose two cases time out after their checkpoints, then the same sweep resumed; its folder."""
     out = tmp_path / "out"
     args = ("sweep", str(path), *GRID, "--checkpoint-every", "0.1", "-o", str(out), *engine)
-    first = run_cli(*args, "--case-timeout", "2.5")
+    # 6 s: the fork server's and the case's start and the fast steps to t = 0.3 s take 1-2 s on two busy cores
+    # (2.5 s was too short there); the slow steps after it would take 14 s
+    first = run_cli(*args, "--case-timeout", "6")
     assert first.returncode == 1, first.stderr
     assert [r["status"] for r in read_table(out / "results.csv")] == ["timed out"] * 2
     for case in ("grid-0001", "grid-0002"):
