@@ -27,9 +27,11 @@ import threading
 import time
 from pathlib import Path
 
-# What a fresh `spacecosim` imports anyway (the CLI, its sub-commands, fmpy, numpy): never a physics package.
+# What a fresh `spacecosim` imports anyway (the CLI, its sub-commands, fmpy, numpy), and the libraries that the
+# built-in FMUs import in its workers (pythonfmu, scipy, pyerfa, lamberthub: 1.1 s of CPU a run): never a physics
+# package (an FMU would run the preloaded copy instead of its own, docs/architecture.md), and no thread started.
 PRELOAD = ("orchestrator.cli", "orchestrator.execution", "orchestrator.sweep.engine", "fmpy", "fmpy.fmi2",
-           "numpy")
+           "numpy", "pythonfmu", "scipy.integrate", "scipy.optimize", "scipy.constants", "erfa", "lamberthub")
 MAX_MESSAGE = 1 << 20
 
 
@@ -45,6 +47,7 @@ def serve(sock: socket.socket, parent_pid: int) -> None:
     for name in PRELOAD:
         importlib.import_module(name)
     make_parser("run")  # imports every sub-command's module
+    assert threading.active_count() == 1 and not any(name.startswith("spacecosim_") for name in sys.modules)
     while True:
         try:
             data, fds, _, _ = socket.recv_fds(sock, MAX_MESSAGE, 2)
