@@ -4,7 +4,11 @@ VENV   ?= .venv
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed-stamp
 
-.PHONY: demo test build lint bench fuzz clean
+.PHONY: demo test check build lint bench fuzz clean
+
+# pytest-xdist: one worker per core; tests/conftest.py keeps the tests that share a module fixture on one worker
+# (--dist loadgroup) and hands out the longest first (--no-loadscope-reorder keeps that order).
+XDIST = -n auto --dist loadgroup --no-loadscope-reorder
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -22,8 +26,17 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/lint-imports
 
+# Every test, slow ones included (CI runs this: .ci/run); PYTEST_ARGS adds pytest options (-k, -x, ...).
+# NO_TESTS=ok makes pytest's exit status 5 (no test collected) a success, as CI wants it.
 test: build lint
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest $(XDIST) --durations=25 $(PYTEST_ARGS); status=$$?; \
+	if [ $$status -eq 5 ] && [ "$(NO_TESTS)" = ok ]; then echo "make test: no test was collected (pytest exit 5)"; \
+		status=0; fi; exit $$status
+
+# The edit-test loop: the physics and orchestrator tests not marked slow (under a minute on two cores).
+check: build
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest $(XDIST) -q -m "not slow" tests/physics tests/orchestrator tests/test_docs_stand_alone.py
 
 bench: build
 	for b in bench/bench_*.py; do $(BIN)/python $$b; done

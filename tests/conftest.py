@@ -226,6 +226,37 @@ def oscillator(tmp_path, linear_fmu):
     return write
 
 
+# ----------------------------------------------------------------------------------------------- pytest-xdist
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Ready the tests for pytest-xdist (``make test``: ``-n 2 --dist loadgroup --no-loadscope-reorder``).
+
+    - The tests of a module with a module-scoped fixture (a sweep, a study, a set of logs made once for the
+      module) go to one worker together (``xdist_group``): split, each worker would make it again.
+    - Longest first, so that no long test starts last while the other worker has nothing left: the work units
+      (a group, or one test) holding a ``slow`` test, then the groups, then the rest, each in collection order.
+    """
+    units: dict[str, list] = {}
+    for item in items:
+        group = next((m.args[0] if m.args else m.kwargs.get("name") for m in item.iter_markers("xdist_group")), None)
+        if group is None and _uses_module_fixture(item):
+            group = item.nodeid.split("::")[0]
+            item.add_marker(pytest.mark.xdist_group(group))
+        units.setdefault(f"@{group}" if group else item.nodeid, []).append(item)
+
+    def weight(unit: list) -> int:
+        return 0 if any(item.get_closest_marker("slow") for item in unit) else 1 if len(unit) > 1 else 2
+
+    items[:] = [item for unit in sorted(units.values(), key=weight) for item in unit]
+
+
+def _uses_module_fixture(item) -> bool:
+    info = getattr(item, "_fixtureinfo", None)
+    return info is not None and any(defs and defs[-1].scope == "module" for defs in info.name2fixturedefs.values())
+
+
 _EXIT_STATUS: list[int] = []
 
 
