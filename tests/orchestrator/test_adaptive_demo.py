@@ -25,6 +25,7 @@ REFERENCE_0_5_S = {"tps.peak_heat_flux_W_per_m2": 719432.8302556342, "tps.heat_l
                    "tether.rlv_perigee_altitude_km": 105.91987883287669, "sim_end_s": 101730.0}
 FIXED_2_S_STEPS = 50865
 PINNED = json.loads((Path(__file__).resolve().parents[1] / "fixtures" / "pinned" / "adaptive.json").read_text())
+pytestmark = pytest.mark.slow  # two runs of the demo with step control
 
 
 def same(pinned, now) -> bool:

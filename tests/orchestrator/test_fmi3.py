@@ -202,6 +202,7 @@ def test_replay_drive_reproduces_an_fmi3_fmu_exactly(scenario, tmp_path):
     assert all(d.max_abs == 0.0 and d.compared == 21 for d in result.deviations)
 
 
+@pytest.mark.slow  # a local sweep and a Dask LocalCluster
 def test_a_sweep_with_an_fmi3_fmu_gives_each_case_the_numbers_of_its_single_run(scenario, tmp_path):
     """A sweep on a real Dask cluster (each case in a process of its own, its FMUs in their workers): every
     output of every case equals, to the bit, that of the same case run alone."""

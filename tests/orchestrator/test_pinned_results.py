@@ -20,6 +20,7 @@ import pytest
 from helpers import REPO_ROOT
 
 PINNED = json.loads((Path(__file__).resolve().parents[1] / "fixtures" / "pinned" / "summaries.json").read_text())
+pytestmark = pytest.mark.slow  # each case runs a shipped scenario in full (the demo: 50 865 steps)
 
 
 def _same(recorded, now) -> bool:

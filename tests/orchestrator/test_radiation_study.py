@@ -12,6 +12,8 @@ import sys
 import pytest
 from helpers import REPO_ROOT, run_cli
 
+pytestmark = pytest.mark.slow  # the study's 35 runs (every 30 days, both missions): 50 s of CPU
+
 INCLUDE = REPO_ROOT / "scenarios" / "include" / "radiation_note_calibrated.toml"
 LIMITS = ("mission", "bfo_30day", "bfo_annual", "career")
 

@@ -186,6 +186,7 @@ def test_a_message_index_whose_opcode_lost_a_bit_is_damage_not_a_message(logs, t
                 assert any(f"at byte {offset} " in d and what in d for d in log.damage), log.damage
 
 
+@pytest.mark.slow  # 8 s of CPU
 def test_bits_flipped_inside_zstd_chunk_payloads_never_read_as_other_messages(logs, tmp_path):
     """Every third byte of the compressed records of every zstd chunk, one bit each: the log reads as damaged, that
     chunk named and its messages left out (or all of them, when zstd ignores that bit and the chunk's CRC

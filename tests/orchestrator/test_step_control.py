@@ -39,6 +39,7 @@ def run(scenario, slaves, log=None):
     return run_scenario(scenario, log_path=log, record=log is not None, make_slave=lambda i: slaves[i.name])
 
 
+@pytest.mark.slow  # four tolerances down to 1e-7: thousands of steps and rollbacks (4-9 s)
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
 def test_the_global_error_is_proportional_to_the_tolerance_over_three_decades(algorithm):
     errors, steps = [], []

@@ -25,6 +25,8 @@ from orchestrator.errors import SweepError
 from orchestrator.sweep.cases import Case, combine, convert
 from orchestrator.sweep.plan import make_plan
 
+pytestmark = pytest.mark.slow  # real sweeps: case processes, fork servers, a Dask cluster (1-15 s each)
+
 SCENARIO = """\
 [simulation]
 name = "lin"

@@ -20,6 +20,8 @@ from helpers import run_cli
 from orchestrator.build import FmuSource, build_fmu
 from orchestrator.checkpoint import MEDIA_TYPE, NAME_PREFIX, last_checkpoint
 
+pytestmark = pytest.mark.slow  # sweeps whose cases time out after 6 s, resumed: 4-7 s each
+
 NS = 1_000_000_000
 
 PAUSE_FMU = '''\

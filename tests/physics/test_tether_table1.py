@@ -19,6 +19,8 @@ from pathlib import Path
 import pytest
 from spacecosim_tether import TetherParameters, TetherSimulation, simulate_case
 
+pytestmark = pytest.mark.slow  # 36 tether runs of Table 1 (0.6 s each): 25 s of CPU
+
 TABLE1 = Path(__file__).resolve().parents[2] / "scenarios" / "table1.csv"
 ROWS = {(int(r["row"]), r["scheme"]): r for r in csv.DictReader(TABLE1.open())}
 
