@@ -34,6 +34,7 @@ ENSEMBLE = (("tether.start_eccentricity", 0.0356, 1e-12), ("tether.payload_mass_
             ("tether.tether_length_km", 62.2, 1e-12))
 """Members: one parameter of the demo scaled by (1 + relative size) each."""
 PINNED = json.loads((Path(__file__).resolve().parents[1] / "fixtures" / "pinned" / "adaptive.json").read_text())
+pytestmark = pytest.mark.slow  # two runs of the demo with step control
 
 
 def same(pinned, now) -> bool:
