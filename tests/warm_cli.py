@@ -214,12 +214,22 @@ def _text(chunks: list[bytes]) -> str:
 
 _WARM = WarmCli()
 
+# Variables read once, when a library or the interpreter loads (the BLAS kernel and threads, numpy's SIMD
+# dispatch, numba's cache, the interpreter's own): a call that sets them otherwise than this process gets a
+# fresh interpreter, since the warm server loaded its libraries under this process's values.
+LOAD_TIME_PREFIXES = ("OPENBLAS_", "OMP_", "MKL_", "NPY_", "NUMBA_", "PYTHON", "LD_", "GOTO")
+
+
+def _loaded_differently(env: dict[str, str]) -> bool:
+    keys = {k for k in (*env, *os.environ) if k.startswith(LOAD_TIME_PREFIXES)}
+    return any(env.get(k) != os.environ.get(k) for k in keys)
+
 
 def run_cli(args: list[str], *, timeout_s: float | None, cwd: Path, env: dict[str, str]
             ) -> subprocess.CompletedProcess:
     """``python -m orchestrator ARGS`` with the caller's environment (``env``: the whole of it), forked from the
     warm server, or a fresh interpreter when ``SPACECOSIM_TEST_FRESH_CLI=1``."""
-    if os.environ.get("SPACECOSIM_TEST_FRESH_CLI") == "1":
+    if os.environ.get("SPACECOSIM_TEST_FRESH_CLI") == "1" or _loaded_differently(env):
         return subprocess.run([sys.executable, "-m", "orchestrator", *args], capture_output=True, text=True,
                               timeout=timeout_s, cwd=cwd, env=env)
     return _WARM.run(args, timeout_s=timeout_s, cwd=cwd, env=env)

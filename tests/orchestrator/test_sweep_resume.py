@@ -105,7 +105,7 @@ def records(folder: Path) -> dict[str, dict]:
 GRID = ("--grid", "p.a_per_s=-1,-2")
 
 
-def interrupted_then_resumed(tmp_path: Path, path: Path, marker: Path, *engine: str, timeout_s: float = 6) -> Path:
+def interrupted_then_resumed(tmp_path: Path, path: Path, marker: Path, *engine: str, timeout_s: float = 12) -> Path:
     """A sweep whose two cases time out after their checkpoints, then the same sweep resumed; its folder."""
     out = tmp_path / "out"
     args = ("sweep", str(path), *GRID, "--checkpoint-every", "0.1", "-o", str(out), *engine)
