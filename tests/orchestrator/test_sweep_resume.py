@@ -20,7 +20,7 @@ from helpers import run_cli
 from orchestrator.build import FmuSource, build_fmu
 from orchestrator.checkpoint import MEDIA_TYPE, NAME_PREFIX, last_checkpoint
 
-pytestmark = pytest.mark.slow  # sweeps whose cases time out after 6 s, resumed: 4-7 s each
+pytestmark = pytest.mark.slow  # sweeps whose cases time out after 10 s, then resumed
 
 NS = 1_000_000_000
 
@@ -109,9 +109,10 @@ def interrupted_then_resumed(tmp_path: Path, path: Path, marker: Path, *engine: 
     """A sweep whose two cases time out after their checkpoints, then the same sweep resumed; its folder."""
     out = tmp_path / "out"
     args = ("sweep", str(path), *GRID, "--checkpoint-every", "0.1", "-o", str(out), *engine)
-    # 6 s: the fork server's and the case's start and the fast steps to t = 0.3 s take 1-2 s on two busy cores
-    # (2.5 s was too short there); the slow steps after it would take 14 s
-    first = run_cli(*args, "--case-timeout", "6")
+    # 10 s, as in test_isolation: the fork server's and the case's start and the fast steps to t = 0.3 s take 1-2 s
+    # on a quiet machine and over 6 s on two busy cores (on Dask: its workers start theirs); the slow steps after
+    # that would take 14 s
+    first = run_cli(*args, "--case-timeout", "10")
     assert first.returncode == 1, first.stderr
     assert [r["status"] for r in read_table(out / "results.csv")] == ["timed out"] * 2
     for case in ("grid-0001", "grid-0002"):
