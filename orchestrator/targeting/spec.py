@@ -114,22 +114,32 @@ def _number(text: str) -> float:
     return value
 
 
-def parse_vary(text: str, problems: list[Problem]) -> Vary | None:
-    """``NAME=LOW:HIGH[:START]`` → ``Vary``; a problem (and None) when malformed."""
+def _fields(text: str, flag: str, counts: tuple[int, ...], usage: str, numbers: str,
+            problems: list[Problem]) -> tuple[str, list[float], str] | None:
+    """``NAME=N1:N2…`` with one of ``counts`` numbers → (name, the numbers, where); a problem (and None) when
+    malformed: ``usage`` for the form, ``numbers`` for a number that is not one."""
     name, sep, rest = str(text).partition("=")
     parts = rest.split(":")
     name = name.strip()
-    where = f"{VARY} {show(text)}"
-    if not sep or not name or len(parts) not in (2, 3):
-        problems.append(Problem(COMMAND_LINE, where, "expected NAME=LOW:HIGH or NAME=LOW:HIGH:START "
-                                "(e.g. tether.start_eccentricity=0.02:0.05)"))
+    where = f"{flag} {show(text)}"
+    if not sep or not name or len(parts) not in counts:
+        problems.append(Problem(COMMAND_LINE, where, usage))
         return None
     try:
-        numbers = [_number(p) for p in parts]
+        return name, [_number(p) for p in parts], where
     except ValueError:
-        problems.append(Problem(COMMAND_LINE, where, "LOW, HIGH and START must be finite numbers"))
+        problems.append(Problem(COMMAND_LINE, where, numbers))
         return None
-    low, high, *start = numbers
+
+
+def parse_vary(text: str, problems: list[Problem]) -> Vary | None:
+    """``NAME=LOW:HIGH[:START]`` → ``Vary``; a problem (and None) when malformed."""
+    found = _fields(text, VARY, (2, 3), "expected NAME=LOW:HIGH or NAME=LOW:HIGH:START "
+                    "(e.g. tether.start_eccentricity=0.02:0.05)", "LOW, HIGH and START must be finite numbers",
+                    problems)
+    if found is None:
+        return None
+    name, (low, high, *start), where = found
     return _checked_vary(Vary(name, low, high, start[0] if start else None), where, problems)
 
 
@@ -149,19 +159,12 @@ def _checked_vary(vary: Vary, where: str, problems: list[Problem]) -> Vary | Non
 
 def parse_achieve(text: str, problems: list[Problem]) -> Achieve | None:
     """``OUTPUT=VALUE[:TOL]`` → ``Achieve``; a problem (and None) when malformed."""
-    output, sep, rest = str(text).partition("=")
-    parts = rest.split(":")
-    output = output.strip()
-    where = f"{ACHIEVE} {show(text)}"
-    if not sep or not output or len(parts) not in (1, 2):
-        problems.append(Problem(COMMAND_LINE, where, "expected OUTPUT=VALUE or OUTPUT=VALUE:TOL "
-                                "(e.g. tether.payload_release_altitude_km=800:0.01)"))
+    found = _fields(text, ACHIEVE, (1, 2), "expected OUTPUT=VALUE or OUTPUT=VALUE:TOL "
+                    "(e.g. tether.payload_release_altitude_km=800:0.01)", "VALUE and TOL must be finite numbers",
+                    problems)
+    if found is None:
         return None
-    try:
-        goal, *tol = [_number(p) for p in parts]
-    except ValueError:
-        problems.append(Problem(COMMAND_LINE, where, "VALUE and TOL must be finite numbers"))
-        return None
+    output, (goal, *tol), where = found
     return _checked_achieve(Achieve(output, goal, tol[0] if tol else None), where, problems)
 
 
