@@ -13,29 +13,13 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from fuzz.edges import SSD  # one SSP system structure for the fuzz and these tests
 
 from orchestrator.archives import MAX_RATIO, ArchiveError, extract, verify
 from orchestrator.cli import main
 from orchestrator.errors import RunFailed, ScenarioError
 from orchestrator.execution import run_scenario
 from orchestrator.scenario import load_scenario
-
-SSD = """<?xml version="1.0" encoding="UTF-8"?>
-<ssd:SystemStructureDescription version="1.0" name="one"
-    xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
-    xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
-    xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations">
-  <ssd:System name="One">
-    <ssd:Elements><ssd:Component name="a" source="resources/linear.fmu"/></ssd:Elements>
-  </ssd:System>
-  <ssd:DefaultExperiment startTime="0.0" stopTime="0.5">
-    <ssd:Annotations><ssc:Annotation type="com.opensimulationplatform">
-      <osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="0.1"/></osp:Algorithm>
-    </ssc:Annotation></ssd:Annotations>
-  </ssd:DefaultExperiment>
-</ssd:SystemStructureDescription>
-"""
-
 
 # ----------------------------------------------------------------------------------------------- zip surgery
 
