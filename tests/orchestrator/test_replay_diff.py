@@ -263,7 +263,9 @@ def test_provenance_differences_are_informational(runs, tmp_path):
     log = tmp_path / "nehalem.mcap"
     # another kernel and thread count than this process's (the suite may itself run under OPENBLAS_CORETYPE)
     kernel = "Sandybridge" if os.environ.get("OPENBLAS_CORETYPE", "").lower() == "nehalem" else "Nehalem"
-    threads = "2" if os.environ.get("OPENBLAS_NUM_THREADS") == "1" else "1"
+    with open_log(runs("ref")) as reference:
+        here = {e["filepath"]: e["num_threads"] for e in reference.provenance.threadpools}
+    threads = "2" if 1 in here.values() else "1"
     other = {"OPENBLAS_CORETYPE": kernel, "OPENBLAS_NUM_THREADS": threads}
     done = run_cli("run", scenario, "--log", log, "-q", env=other)
     assert done.returncode == 0, done.stderr
@@ -278,10 +280,17 @@ def test_provenance_differences_are_informational(runs, tmp_path):
     provenance = {d["what"]: d["b"] for d in result["provenance"]}
     assert provenance["$OPENBLAS_CORETYPE"] == kernel and provenance["$OPENBLAS_NUM_THREADS"] == threads
     assert provenance["blas in numpy.libs kernel"].lower() == kernel.lower()
-    assert provenance["blas in numpy.libs threads"] == int(threads)
+    # OpenBLAS takes at most as many threads as the process may use CPUs (CI may give it one): the thread count
+    # is a difference where the two runs' libraries really ran with different counts, as seen independently
+    there = {e["filepath"]: e["num_threads"] for e in json.loads(seen.stdout)}
+    numpy_blas = next(path for path in there if Path(path).parent.name == "numpy.libs")
+    if there[numpy_blas] != here[numpy_blas]:
+        assert provenance["blas in numpy.libs threads"] == there[numpy_blas]
+    else:
+        assert "blas in numpy.libs threads" not in provenance
     code, out, _ = _cli("replay", "info", log)
-    plural = "thread" if threads == "1" else "threads"
-    assert code == 0 and f"kernel {kernel}, {threads} {plural} (pthreads)" in out
+    plural = "thread" if there[numpy_blas] == 1 else "threads"
+    assert code == 0 and f"kernel {kernel}, {there[numpy_blas]} {plural} (pthreads)" in out
     assert f"OPENBLAS_CORETYPE={kernel}" in out
     code, out, _ = _cli("replay", "info", log, "--json")
     assert json.loads(out)["provenance"]["environment"] == other
