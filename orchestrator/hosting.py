@@ -10,9 +10,10 @@
 - ``"process"``: every FMU in a worker process; ``"none"``: every FMU in the master's process.
 
 ``[fmus.NAME] isolation = "process" | "none"`` and ``python = …`` (a worker) decide for one FMU whatever the
-policy. Under ``"auto"``, a built-in FMU is hosted in the master once per process: a second instance of it in
-the scenario (or an instance of one this process has hosted before) goes to a worker, because the built-in FMUs
-are not yet known to be re-entrant (two instances, or load–free–load, in one interpreter).
+policy. Under ``"auto"`` every instance of a built-in FMU is hosted in the master, also a second instance of one
+in the scenario and an FMU this process has hosted and freed before: the built-in FMUs are re-entrant (they read
+data only through their own instance's resources and keep their state in the instance: docs/architecture.md,
+"Conventions every façade follows").
 """
 
 from __future__ import annotations
@@ -24,8 +25,6 @@ from .build import builtin_reference, builtin_sources
 from .scenario import FmuInstance, Scenario, Simulation
 
 IN_WORKER, IN_MASTER = "process", "none"  # the two hostings, as ``isolation`` names them
-
-_HOSTED_HERE: set[str] = set()  # built-in FMUs (by name) that this process has hosted in the master
 
 
 @dataclass(frozen=True)
@@ -48,21 +47,13 @@ class Hosting:
         return f"{'in a worker' if self.in_worker else 'in the master'} ({self.reason})"
 
 
-def plan_hosting(simulation: Simulation, fmus: Mapping[str, FmuInstance],
-                 hosted_here: set[str] | None = None) -> dict[str, Hosting]:
-    """The hosting of every FMU, in scenario order; ``hosted_here``: the built-in FMUs this process has hosted in
-    the master already (default: those of ``note_hosted``)."""
-    hosted_here = _HOSTED_HERE if hosted_here is None else hosted_here
+def plan_hosting(simulation: Simulation, fmus: Mapping[str, FmuInstance]) -> dict[str, Hosting]:
+    """The hosting of every FMU, in scenario order."""
     known = builtin_sources()
-    in_master: set[str] = set()
     plan = {}
     for name, instance in fmus.items():
         found = builtin_reference(instance.reference)
-        builtin = found[0] if found is not None and found[0] in known else None
-        hosting = _host(instance, simulation, builtin, in_master, hosted_here)
-        if not hosting.in_worker and builtin is not None:
-            in_master.add(builtin)
-        plan[name] = hosting
+        plan[name] = _host(instance, simulation, found[0] if found is not None and found[0] in known else None)
     return plan
 
 
@@ -71,14 +62,7 @@ def scenario_hosting(scenario: Scenario) -> dict[str, Hosting]:
     return plan_hosting(scenario.simulation, scenario.fmus)
 
 
-def note_hosted(hosting: Hosting) -> None:
-    """Remember that this process hosts a built-in FMU in the master (its later instances go to workers)."""
-    if hosting.builtin is not None and not hosting.in_worker:
-        _HOSTED_HERE.add(hosting.builtin)
-
-
-def _host(instance: FmuInstance, simulation: Simulation, builtin: str | None, in_master: set[str],
-          hosted_here: set[str]) -> Hosting:
+def _host(instance: FmuInstance, simulation: Simulation, builtin: str | None) -> Hosting:
     timeout_s = instance.step_timeout_s if instance.step_timeout_s is not None else simulation.step_timeout_s
     key = f"fmus.{instance.name}"
 
@@ -102,11 +86,5 @@ def _host(instance: FmuInstance, simulation: Simulation, builtin: str | None, in
         return worker("simulation.step_timeout: only a worker can be stopped in time")
     if builtin is None:
         return worker("given by path: an FMU from outside the project, possibly native code, is contained")
-    if builtin in in_master:
-        return worker(f"another instance of built-in FMU '{builtin}' is in the master, and built-in FMUs are "
-                      "hosted there once per process until they are re-entrant")
-    if builtin in hosted_here:
-        return worker(f"built-in FMU '{builtin}' was hosted in this process before, and built-in FMUs are "
-                      "hosted there once per process until they are re-entrant")
     return Hosting(IN_MASTER, f"built-in FMU '{builtin}': the project's own Python code, its failures are FMI "
                    "errors", builtin=builtin)

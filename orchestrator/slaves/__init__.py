@@ -10,7 +10,7 @@ an FMU. ``make_slave`` hosts an FMU as ``orchestrator.hosting`` decides.
 
 from collections.abc import Callable
 
-from ..hosting import Hosting, note_hosted, plan_hosting
+from ..hosting import Hosting, plan_hosting
 from ..scenario import FmuInstance, FmuModel, Simulation
 from .base import Port, Slave, port_values, ports_by_kind
 from .fmu import FmuSlave
@@ -40,7 +40,6 @@ def make_slave(instance: FmuInstance, simulation: Simulation, should_stop: Calla
     if hosting is None:
         hosting = plan_hosting(simulation, {instance.name: instance})[instance.name]
     if not hosting.in_worker:
-        note_hosted(hosting)
         return in_process_slave(instance)
     return IsolatedSlave(instance, python=hosting.python, step_timeout_s=hosting.step_timeout_s,
                          should_stop=should_stop)

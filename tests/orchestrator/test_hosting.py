@@ -105,18 +105,13 @@ def test_the_runs_isolation_overrides_the_policy_and_an_fmus_own_overrides_the_r
 
 
 @pytest.mark.parametrize("second", ["tps", "tps@fmi2"])
-def test_a_second_instance_of_a_built_in_fmu_is_in_a_worker(tmp_path, built_fmu, second):
-    """Until the built-in FMUs are re-entrant (two instances, load–free–load in one interpreter), only one
-    instance of each is hosted in the master; "tps@fmi2" is the same FMU as "tps"."""
+def test_a_second_instance_of_a_built_in_fmu_is_in_the_master_too(tmp_path, built_fmu, second):
+    """The built-in FMUs are re-entrant (docs/architecture.md, "Conventions every façade follows"): every
+    instance of one is hosted in the master, "tps@fmi2" (the same FMU as "tps") too."""
     built_fmu("tps")
     scenario = load_scenario(_two(tmp_path, "tps", second))
-    assert _where(scenario) == {"first": "none", "second": "process"}
-    assert "another instance of built-in FMU 'tps' is in the master" in scenario_hosting(scenario)["second"].reason
-    first_isolated = load_scenario(_two(tmp_path, "tps", second, first_keys='isolation = "process"'))
-    assert _where(first_isolated) == {"first": "process", "second": "none"}  # then the second is the only one
-    assert _where(scenario, hosted_here={"tps"}) == {"first": "process", "second": "process"}
-    assert "was hosted in this process before" in plan_hosting(scenario.simulation, scenario.fmus,
-                                                               hosted_here={"tps"})["first"].reason
+    assert _where(scenario) == {"first": "none", "second": "none"}
+    assert scenario_hosting(scenario)["second"].reason.startswith("built-in FMU 'tps'")
 
 
 def test_the_fmus_of_an_ssp_package_are_in_workers(tmp_path, built_fmu):
@@ -156,22 +151,66 @@ def test_validate_prints_how_each_fmu_is_hosted_and_why(tmp_path, linear_fmu, bu
                         "code, is contained)")
 
 
-def test_a_built_in_fmu_hosted_before_in_this_process_goes_to_a_worker_with_the_same_numbers(tmp_path):
-    """Two runs of one scenario in one process (the Python API): the first hosts the tether FMU in the master,
-    the second, which would load it again there, in a worker; the summaries record it, the outputs are equal."""
+TWICE = """
+[fmus.tps_again]
+fmu = "tps"
+[fmus.tps_again.parameters]
+nose_radius_m = 0.6
+acreage_heating_fraction = 0.3
+tps_area_ft2 = 1000.0
+
+[fmus.radiation_again]
+fmu = "radiation@fmi3"
+step_multiple = 30
+[fmus.radiation_again.parameters]
+spe_onset_day = -1.0
+
+[[connections]]
+from = "tether.rlv_altitude_km"
+to = "tps_again.altitude_km"
+
+[[connections]]
+from = "tether.rlv_speed_m_per_s"
+to = "tps_again.speed_m_per_s"
+
+[[connections]]
+from = "tether.solar_distance_au"
+to = "radiation_again.solar_distance_au"
+"""  # a second TPS and radiation (its FMI 3.0 build) on the demo's tether, with the demo's own keys
+
+
+def test_built_in_fmus_hosted_again_and_twice_in_one_master_give_the_numbers_of_workers(tmp_path):
+    """One process (the Python API): a run of the demo's FMUs up to 600 s, the same run again (every FMU loaded,
+    freed and loaded again in the master), and a scenario with two instances of each built-in FMU in the master
+    at once give the outputs of the same runs with every FMU in a worker — exactly (the same code on the same
+    inputs; docs/orchestrator.md, "Hosting")."""
+    demo = (REPO_ROOT / "scenarios" / "rlv_release_entry.toml").read_text()
+    twice = tmp_path / "twice.toml"
+    twice.write_text(demo + TWICE)
     done = run_python(f"""
         import json
         from orchestrator.execution import run_scenario
         from orchestrator.scenario import load_scenario
 
-        scenario = load_scenario({str(REPO_ROOT / "scenarios" / "table1_case.toml")!r})
-        runs = [run_scenario(scenario, record=False) for _ in range(2)]
-        print(json.dumps([[run.fmus["tether"]["hosting"], run.outputs] for run in runs]))
+        def outputs(path, isolation):
+            scenario = load_scenario(path, {{"simulation.stop": 600.0, "simulation.isolation": isolation}})
+            run = run_scenario(scenario, record=False)
+            return [{{name: fmu["hosting"] for name, fmu in run.fmus.items()}}, run.outputs]
+
+        demo, twice = {str(REPO_ROOT / "scenarios" / "rlv_release_entry.toml")!r}, {str(twice)!r}
+        print(json.dumps([outputs(demo, "auto"), outputs(demo, "auto"), outputs(twice, "auto"),
+                          outputs(demo, "process"), outputs(twice, "process")]))
     """, timeout_s=300)
     assert done.returncode == 0, done.stderr
-    (first, outputs_first), (second, outputs_second) = json.loads(done.stdout.splitlines()[-1])
-    assert (first, second) == ("none", "process")
-    assert outputs_first == outputs_second
+    first, again, both, demo_in_workers, both_in_workers = json.loads(done.stdout.splitlines()[-1])
+    for hostings, _ in (first, again, both):
+        assert set(hostings.values()) == {"none"}
+    assert len(both[0]) == 5 and set(both_in_workers[0].values()) == {"process"}
+    assert first[1] == again[1] == demo_in_workers[1]
+    assert both[1] == both_in_workers[1]
+    for name in ("tps", "radiation"):  # the second instances see the same inputs as the first: the same outputs
+        assert {k.split(".", 1)[1]: v for k, v in both[1].items() if k.startswith(f"{name}_again.")} == {
+            k.split(".", 1)[1]: v for k, v in both[1].items() if k.startswith(f"{name}.")}
 
 
 REFERENCES = ["tether", "tps", "tps@fmi2", "tps@fmi3", "radiation", "helio", "/opt/models/foreign.fmu", "lin.fmu"]
@@ -180,7 +219,7 @@ REFERENCES = ["tether", "tps", "tps@fmi2", "tps@fmi3", "radiation", "helio", "/o
 def test_the_policy_holds_for_any_scenario(linear_fmu, tmp_path):
     """Property-based (fixed seed), on instances made directly (no FMU is read or loaded): whatever the FMUs, their
     keys and the run's policy, an FMU's own choice wins, ``python`` means a worker, and under "auto" only built-in
-    FMUs without a time limit are in the master, one instance of each."""
+    FMUs without a time limit are in the master (every instance of each)."""
     from dataclasses import replace
 
     from hypothesis import HealthCheck, given, settings
@@ -204,8 +243,7 @@ def test_the_policy_holds_for_any_scenario(linear_fmu, tmp_path):
                                         data.draw(st.sampled_from([None, 2.0])))
         policy = data.draw(st.sampled_from(["auto", "process", "none"]))
         simulation = replace(base.simulation, isolation=policy, step_timeout_s=data.draw(st.sampled_from([None, 7.0])))
-        plan = plan_hosting(simulation, fmus, hosted_here=set())
-        in_master: dict[str, int] = {}
+        plan = plan_hosting(simulation, fmus)
         for name, instance in fmus.items():
             hosting = plan[name]
             assert hosting.reason and hosting.isolation in ("process", "none")
@@ -218,12 +256,10 @@ def test_the_policy_holds_for_any_scenario(linear_fmu, tmp_path):
                 assert hosting.isolation == policy
             else:
                 limited = instance.step_timeout_s is not None or simulation.step_timeout_s is not None
-                assert hosting.in_worker == (limited or builtin is None or in_master.get(builtin[0], 0) > 0)
+                assert hosting.in_worker == (limited or builtin is None)
             if hosting.in_worker:
                 own = instance.step_timeout_s
                 assert hosting.step_timeout_s == (own if own is not None else simulation.step_timeout_s)
                 assert hosting.python == instance.python
-            elif builtin is not None:
-                in_master[builtin[0]] = in_master.get(builtin[0], 0) + 1
 
     check()
