@@ -13,7 +13,7 @@
 policy. Under ``"auto"`` every instance of a built-in FMU is hosted in the master, also a second instance of one
 in the scenario and an FMU this process has hosted and freed before: the built-in FMUs are re-entrant (they read
 data only through their own instance's resources and keep their state in the instance: docs/architecture.md,
-"Conventions every façade follows").
+"FMUs").
 """
 
 from __future__ import annotations

@@ -106,7 +106,7 @@ def test_the_runs_isolation_overrides_the_policy_and_an_fmus_own_overrides_the_r
 
 @pytest.mark.parametrize("second", ["tps", "tps@fmi2"])
 def test_a_second_instance_of_a_built_in_fmu_is_in_the_master_too(tmp_path, built_fmu, second):
-    """The built-in FMUs are re-entrant (docs/architecture.md, "Conventions every façade follows"): every
+    """The built-in FMUs are re-entrant (docs/architecture.md, "FMUs"): every
     instance of one is hosted in the master, "tps@fmi2" (the same FMU as "tps") too."""
     built_fmu("tps")
     scenario = load_scenario(_two(tmp_path, "tps", second))

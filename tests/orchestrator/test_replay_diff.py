@@ -261,11 +261,13 @@ def test_provenance_differences_are_informational(runs, tmp_path):
         pytest.skip("OPENBLAS_CORETYPE=Nehalem names an x86-64 kernel")
     scenario = runs("ref").with_suffix(".toml")
     log = tmp_path / "nehalem.mcap"
-    # another kernel and thread count than this process's (the suite may itself run under OPENBLAS_CORETYPE)
-    kernel = "Sandybridge" if os.environ.get("OPENBLAS_CORETYPE", "").lower() == "nehalem" else "Nehalem"
+    # another kernel and thread count than the reference run's (the suite may itself run under OPENBLAS_CORETYPE,
+    # and a test before may have set OPENBLAS_NUM_THREADS in this process: Dask's nanny does)
     with open_log(runs("ref")) as reference:
         here = {e["filepath"]: e["num_threads"] for e in reference.provenance.threadpools}
-    threads = "2" if 1 in here.values() else "1"
+        environment = reference.provenance.environment
+    kernel = "Sandybridge" if environment.get("OPENBLAS_CORETYPE", "").lower() == "nehalem" else "Nehalem"
+    threads = "2" if environment.get("OPENBLAS_NUM_THREADS") == "1" else "1"
     other = {"OPENBLAS_CORETYPE": kernel, "OPENBLAS_NUM_THREADS": threads}
     done = run_cli("run", scenario, "--log", log, "-q", env=other)
     assert done.returncode == 0, done.stderr
