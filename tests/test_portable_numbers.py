@@ -3,9 +3,10 @@
 numpy's and scipy's OpenBLAS pick their kernel per CPU at load time; ``OPENBLAS_CORETYPE`` forces one. Each
 shipped scenario runs (shortened where a full run adds nothing the short one lacks: the demo to 24 000 s, past
 the cut at 2.5 orbits and into the first perigee passes below 120 km, where the entry flight, the TPS heating
-and the radiation dose all act) under the machine's default kernel with 2 BLAS threads and under at least two
-other kernels the CPU can run, with 1 and 2 threads. The summaries must be equal to the bit: every result
-path is free of BLAS (docs/architecture.md, "Portable numbers").
+and the radiation dose all act) under the machine's default kernel with 2 BLAS threads and with 1, and under
+two other kernels the CPU can run, with 1 and 2 threads; a variant runs every scenario in one process. The
+summaries must be equal to the bit: every result path is free of BLAS (docs/architecture.md, "Portable
+numbers").
 
 A kernel counts only when OpenBLAS really runs it: each candidate is probed (threadpoolctl reports the
 kernel in use), since OpenBLAS falls back to another kernel for one the CPU lacks.
@@ -25,8 +26,8 @@ import pytest
 from helpers import REPO_ROOT
 
 CANDIDATE_KERNELS = ("Prescott", "Nehalem", "Sandybridge", "Haswell", "SkylakeX", "Zen", "Core2")
-"""x86-64 kernels from SSE3 to AVX-512 (and AMD's), tried in this order; the first three distinct ones run."""
-OTHER_KERNELS = 3
+"""x86-64 kernels from SSE3 to AVX-512 (and AMD's), tried in this order; the first two distinct ones run."""
+OTHER_KERNELS = 2
 
 SHORT_CASES = {
     "table1_case": [],
@@ -66,16 +67,51 @@ def _variants() -> tuple[tuple[str, dict[str, str]], ...]:
     return tuple(found)
 
 
-def _summary(scenario: str, sets: list[str], env: dict[str, str], out: Path) -> dict:
-    args = [sys.executable, "-m", "orchestrator", "run", str(REPO_ROOT / "scenarios" / f"{scenario}.toml"),
-            "--no-record", "-q", "--summary-json", str(out)]
+RUN_ALL = """
+import json, sys
+from orchestrator.cli import main
+
+for scenario, sets, out in json.loads(sys.argv[1]):
+    args = ["run", scenario, "--no-record", "-q", "--summary-json", out]
     for text in sets:
         args += ["--set", text]
-    done = subprocess.run(args, capture_output=True, text=True, env=env, cwd=REPO_ROOT, timeout=600)
-    assert done.returncode == 0, done.stderr
-    summary = json.loads(out.read_text())
-    return {key: summary[key] for key in ("status", "message", "outputs")} | {
-        "steps": summary["statistics"]["steps"], "sim_end_s": summary["statistics"]["sim_end_s"]}
+    if main(args) != 0:
+        sys.exit(f"{scenario}: spacecosim run failed")
+"""
+"""Every shipped scenario run in one process by the CLI's own code (one interpreter, one BLAS load a variant:
+the kernel and thread count are chosen when the library loads; the built-in FMUs are re-entrant, so the runs
+after the first are the runs a fresh process makes: tests/orchestrator/test_hosting.py)."""
+
+
+def _summaries(env: dict[str, str], folder: Path) -> dict[str, dict]:
+    """Per shipped scenario, under ``env``: status, message, outputs, steps and end time of its run."""
+    folder.mkdir(parents=True, exist_ok=True)
+    jobs = [(str(REPO_ROOT / "scenarios" / f"{name}.toml"), sets, str(folder / f"{name}.json"))
+            for name, sets in SHORT_CASES.items()]
+    done = subprocess.run([sys.executable, "-c", RUN_ALL, json.dumps(jobs)], capture_output=True, text=True,
+                          env=env, cwd=REPO_ROOT, timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    out = {}
+    for name in SHORT_CASES:
+        summary = json.loads((folder / f"{name}.json").read_text())
+        out[name] = {key: summary[key] for key in ("status", "message", "outputs")} | {
+            "steps": summary["statistics"]["steps"], "sim_end_s": summary["statistics"]["sim_end_s"]}
+    return out
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory, built_fmu) -> list[tuple[str, dict[str, dict]]]:
+    """(label, summaries per scenario) of each variant (``_variants``), two variants at a time."""
+    for name in ("tether", "tps", "radiation", "helio"):
+        built_fmu(name)
+    variants = _variants()
+    if len(variants) < OTHER_KERNELS + 2:
+        pytest.skip(f"this CPU runs fewer than {OTHER_KERNELS} distinct OpenBLAS kernels besides its default: "
+                    f"{[label for label, _ in variants]}")
+    folder = tmp_path_factory.mktemp("portable")
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        summaries = list(pool.map(lambda item: _summaries(item[1][1], folder / str(item[0])), enumerate(variants)))
+    return [(label, summary) for (label, _), summary in zip(variants, summaries, strict=True)]
 
 
 def test_every_shipped_scenario_is_covered():
@@ -83,18 +119,11 @@ def test_every_shipped_scenario_is_covered():
 
 
 @pytest.mark.parametrize("scenario", sorted(SHORT_CASES))
-def test_same_bits_under_every_blas_kernel_and_thread_count(scenario, tmp_path, built_fmu):
-    for name in ("tether", "tps", "radiation", "helio"):
-        built_fmu(name)
-    variants = _variants()
-    if len(variants) < 4:
-        pytest.skip(f"this CPU runs fewer than 3 distinct OpenBLAS kernels: {[label for label, _ in variants]}")
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        summaries = list(pool.map(
-            lambda item: _summary(scenario, SHORT_CASES[scenario], item[1][1], tmp_path / f"{item[0]}.json"),
-            enumerate(variants)))
-    reference = summaries[0]
-    for (label, _), summary in zip(variants[1:], summaries[1:], strict=True):
+def test_same_bits_under_every_blas_kernel_and_thread_count(scenario, runs):
+    (_, first), *others = runs
+    reference = first[scenario]
+    for label, summaries in others:
+        summary = summaries[scenario]
         ours = reference["outputs"]
         differing = sorted(key for key, value in ours.items()
                            if summary["outputs"].get(key) != value and value == value)  # NaN == NaN

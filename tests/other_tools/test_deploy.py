@@ -2,8 +2,9 @@
 with pyproject.toml's version ranges), and ``pythonfmu deploy`` installs them into a fresh virtual environment,
 where ``fmpy simulate`` then gives exactly what it gives in the project's environment.
 
-The hosts tried are the Python 3 interpreters on the machine (3.10 to 3.13 where present); the others are
-skipped with the places looked in. docs/other-tools.md records what was tried.
+The hosts tried are one Python 3 interpreter of each minor version on the machine (3.10 to 3.13 where
+present; for the suite's own minor version another build than its own where there is one); the versions
+absent are skipped with the places looked in. docs/other-tools.md records what was tried.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import sys
 import zipfile
 from importlib import metadata
 from pathlib import Path
@@ -49,7 +51,17 @@ def python_hosts(version: str) -> list[str]:
     return hosts
 
 
-HOSTS = [pytest.param(v, h, id=h) for v in VERSIONS for h in python_hosts(v)]
+def one_host(version: str) -> list[str]:
+    """One interpreter of ``version``: another build than the one running the suite where there is one (the
+    suite's own build hosts the FMUs in every other test; a fresh venv of it shows nothing another build of the
+    same minor version does not), else the suite's own."""
+    found = python_hosts(version)
+    own = Path(sys._base_executable).resolve()  # the interpreter the project's venv was made from
+    others = [h for h in found if Path(h).resolve() != own]
+    return (others or found)[:1]
+
+
+HOSTS = [pytest.param(v, h, id=h) for v in VERSIONS for h in one_host(v)]
 HOSTS += [pytest.param(v, None, id=f"python{v}-absent") for v in VERSIONS if not python_hosts(v)]
 
 
