@@ -14,7 +14,6 @@ import contextlib
 import io
 import json
 import math
-import os
 from pathlib import Path
 
 import pytest
