@@ -17,10 +17,9 @@ steps from t_k by m·dt. Between its steps its outputs hold the values of its la
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 
-from .scenario import MAX_SCHEDULE, Connection
+from .model import Connection, schedule_period
 from .slaves import Port, Slave
 
 
@@ -128,15 +127,6 @@ class Algorithm:
         for link in self.links:
             link.step_s = step_s
         return self.step(0, t_s)
-
-
-def schedule_period(multiples: Sequence[int]) -> int:
-    """The common period lcm(step multiples) [macro steps]; ``ValueError`` beyond ``MAX_SCHEDULE``."""
-    period = math.lcm(*multiples) if multiples else 1
-    if period > MAX_SCHEDULE:
-        raise ValueError(f"step multiples {list(multiples)} have a common period of {period} steps; keep it at "
-                         f"most {MAX_SCHEDULE}")
-    return period
 
 
 def _split(links: Sequence[SlaveLinks]) -> tuple[tuple[SlaveLinks, ...], tuple[SlaveLinks, ...]]:

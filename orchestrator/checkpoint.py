@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import CheckpointError
-from .scenario import NS_PER_S, Scenario
+from .model import NS_PER_S, Scenario
 
 MEDIA_TYPE = "application/vnd.spacecosim.checkpoint+json"
 NAME_PREFIX = "checkpoint/"

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import Problem, ScenarioError
+from .model import key_prefixes, place
 
 COMMAND_LINE = "(command line)"
 FILE_KEY = "(file)"  # the key of a problem with a file as a whole
@@ -134,16 +135,6 @@ def _leaf_origins(document: Mapping[str, Any], file: str) -> dict[str, tuple[str
     return origins
 
 
-def _prefixes(key: str) -> list[str]:
-    """``fmus.a.parameters.x`` → [``fmus.a.parameters.x``, ``fmus.a.parameters``, ``fmus.a``, ``fmus``]; also
-    cut at ``[``: ``connections[2].to`` → [..., ``connections[2]``, ``connections``]."""
-    found = [key]
-    for i in range(len(key) - 1, 0, -1):
-        if key[i] in ".[":
-            found.append(key[:i])
-    return found
-
-
 @dataclass
 class Part:
     """A document and where each of its values came from."""
@@ -163,7 +154,7 @@ def merge(base: Part, top: Part) -> Part:
         if element is not None and element[1] in shifts:  # an appended element: after the base's elements
             origins[join_key(element[1], int(element[2]) + shifts[element[1]])] = origin
             continue
-        for replaced in [k for k in origins if k.startswith((key + ".", key + "["))] + _prefixes(key)[1:]:
+        for replaced in [k for k in origins if k.startswith((key + ".", key + "["))] + key_prefixes(key)[1:]:
             origins.pop(replaced, None)  # top's value replaces base's value, subtree or enclosing leaf
         origins[key] = origin
     return Part(document, origins)
@@ -195,11 +186,7 @@ class Composed:
     def place(self, file: str, key: str) -> tuple[str, str]:
         """Where the value at ``key`` of the merged document was written: (file, key in that file); for a key
         no single file gave (a table merged from several, a missing key) ``file`` (the scenario's) and ``key``."""
-        for prefix in _prefixes(key):
-            origin = self.origins.get(prefix)
-            if origin is not None:
-                return origin[0], origin[1] + key[len(prefix):]
-        return file, key
+        return place(self.origins, file, key)
 
 
 def compose(path: Path, problems: list[Problem]) -> Composed:

@@ -9,10 +9,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:  # the summary's module imports the scenario's, which raises these errors
-    from .outcome import RunSummary
+from .outcome import RunSummary
 
 
 class SpacecosimError(Exception):

@@ -34,6 +34,7 @@ from .errors import CheckpointError, FmuError, LogWriteError, RunFailed, RunInte
 from .hosting import scenario_hosting
 from .logformat import format_utc
 from .manipulators import Manipulator, ScheduledEvents, TriggeredEvents
+from .model import NS_PER_S, FmuInstance, Scenario, error_signals
 from .observers import (
     CheckpointWriter,
     NonFiniteCheck,
@@ -47,7 +48,6 @@ from .observers import (
 )
 from .outcome import RunOutcome, RunSummary, Status
 from .recorder import McapRecorder
-from .scenario import NS_PER_S, FmuInstance, Scenario, error_signals
 from .slaves import Slave, make_slave
 from .stepcontrol import SAVE_EVERY, AdaptiveStepper
 

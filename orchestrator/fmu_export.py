@@ -42,7 +42,7 @@ from xml.etree import ElementTree
 
 from .build import REQUIREMENTS_ENTRY, set_unit_definitions
 from .errors import FmuExportError
-from .scenario import NS_PER_S, Scenario, Value, Variable, recorded_signals
+from .model import NS_PER_S, Scenario, Value, Variable, recorded_signals
 from .units import SiUnit, si_unit
 
 LINK_PREFIX = "links."  # the container's local variables that hold linked values

@@ -21,7 +21,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from .build import builtin_reference, builtin_sources
-from .scenario import FmuInstance, Scenario, Simulation
+from .model import FmuInstance, Scenario, Simulation
 
 IN_WORKER, IN_MASTER = "process", "none"  # the two hostings, as ``isolation`` names them
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 
-from .scenario import Event, TriggeredEvent, Value
+from .model import Event, TriggeredEvent, Value
 from .slaves import Slave
 
 EventLog = Callable[[int, str], None]  # (t_ns, text): an /events line

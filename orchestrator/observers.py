@@ -21,10 +21,10 @@ from typing import Any
 from .algorithms import SlaveLinks
 from .checkpoint import MEDIA_TYPE, NAME_PREFIX
 from .errors import NonFiniteOutput
+from .model import NS_PER_S, Scenario, SignalRef, Value, Variable, error_signals, recorded_signals
 from .outcome import RunOutcome, RunSummary
 from .progress import Progress
 from .recorder import McapRecorder, Tap
-from .scenario import NS_PER_S, Scenario, SignalRef, Value, Variable, error_signals, recorded_signals
 from .slaves import Port, Slave
 
 PROGRESS_EVERY = 16  # steps between progress checks (each check is one clock read)

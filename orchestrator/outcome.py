@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from typing import Any
 
-from .scenario import Value
+from .model import Value
 
 
 class Status(StrEnum):

@@ -67,7 +67,7 @@ from .logformat import (
     format_epoch,
     signals_to_metadata,
 )
-from .scenario import Scenario, Variable
+from .model import Scenario, Variable
 from .slaves import Port
 
 # FMI type (Variable.fmi_type: FMI 2.0's, and FMI 3.0's at their own width) -> ROS 1 field type; a message holds

@@ -18,13 +18,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 from .build import builtin_reference, builtin_sources, ensure_built
 from .errors import UnresolvedFmu
-
-if TYPE_CHECKING:  # scenario.py imports this module: the Scenario type only for annotations
-    from .scenario import Scenario
+from .model import Scenario
 
 
 class Resolver(Protocol):

@@ -29,8 +29,8 @@ import os
 import re
 import shutil
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
-from datetime import UTC, datetime, timedelta
+from dataclasses import replace
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -39,17 +39,43 @@ from .archives import verify as verify_archive
 from .build import build_dir
 from .compose import APPENDED_ARRAYS, COMMAND_LINE, Composed, apply_overrides, compose, parse_override
 from .errors import BuildError, Problem, ScenarioError, SpacecosimError
-from .logformat import fmu_topic, reserved_topics
+from .logformat import fmu_topic, format_epoch, reserved_topics
+from .model import (
+    ALGORITHMS,
+    DEFAULT_EVENT_TOLERANCE_NS,
+    DEFAULT_ISOLATION,
+    EPOCH_PARAMETER,
+    ERROR_TESTS,
+    HOSTINGS,
+    ISOLATIONS,
+    MAX_LOG_TIME_NS,
+    MAX_SCHEDULE,
+    NS_PER_S,
+    ON_NONFINITE,
+    UNIX_EPOCH,
+    Connection,
+    Event,
+    FmuInstance,
+    FmuModel,
+    Record,
+    ReportLine,
+    Scenario,
+    ScheduleTooLong,
+    SignalRef,
+    Simulation,
+    StepControl,
+    TriggeredEvent,
+    Value,
+    Variable,
+    effective_isolation,
+    schedule_period,
+    unix_ns,
+)
 from .resolver import BuildingResolver, Resolver
 from .units import base_unit_si, conversion, describe, si_unit
 
-__all__ = ["APPENDED_ARRAYS", "COMMAND_LINE", "Connection", "Event", "FmuInstance", "FmuModel", "Record",
-           "ReportLine", "Scenario", "SignalRef", "Simulation", "Value", "Variable", "load_scenario",
-           "parse_override", "read_fmu_model", "recorded_signals"]
+__all__ = ["APPENDED_ARRAYS", "COMMAND_LINE", "load_scenario", "parse_override", "read_fmu_model"]
 
-NS_PER_S = 1_000_000_000
-UNIX_EPOCH = datetime(1970, 1, 1, tzinfo=UTC)  # MCAP log times are unsigned ns since then
-MAX_LOG_TIME_NS = 2**64 - 1  # MCAP log_time is an unsigned 64-bit count of ns: 2554-07-21T23:34:33.709551615Z
 MAX_SECONDS = MAX_LOG_TIME_NS / NS_PER_S  # any simulated time beyond this cannot be a log time
 INT32 = (-(2**31), 2**31 - 1)
 # FMI 3.0 type -> the master's kind (Variable.type); the integer widths' ranges, by Variable.fmi_type
@@ -60,227 +86,19 @@ _BITS = (8, 16, 32, 64)
 INTEGER_RANGES = ({"Integer": INT32} | {f"Int{bits}": (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) for bits in _BITS}
                   | {f"UInt{bits}": (0, 2**bits - 1) for bits in _BITS})
 FLOAT32_MAX = 3.4028234663852886e38
-ALGORITHMS = ("jacobi", "gauss-seidel")
-MAX_SCHEDULE = 100_000  # the longest common period of step multiples the algorithms schedule [macro steps]
 # The default log file is "<name>-<YYYYmmddTHHMMSS>[-<n>].mcap" (execution.default_log_path): with a suffix of
 # at most 26 bytes ("-20100301T000000-9999.mcap") a name of this many bytes fits a 255-byte file name.
 NAME_MAX_BYTES = 255 - len("-20100301T000000-9999.mcap")
 CHUNK_SIZE_BYTES = (1024, 64 * 1024 * 1024)  # the MCAP writer reserves a chunk's buffer at once
-EPOCH_PARAMETER = "epoch_utc"  # set from [simulation] epoch when an FMU declares it
-Value = float | int | bool | str
-HOSTINGS = ("process", "none")  # an FMU in a worker process of its own, or in the master's (docs/orchestrator.md)
-ISOLATIONS = ("auto", *HOSTINGS)  # [simulation] isolation: "auto" chooses per FMU (orchestrator/hosting.py)
-DEFAULT_ISOLATION = "auto"
 
 SIMULATION_KEYS = {"name", "epoch", "start", "stop", "stop_when", "step", "algorithm", "description", "on_nonfinite",
                    "step_control", "event_tolerance", "isolation", "step_timeout"}
 STEP_CONTROL_KEYS = {"error_test", "tolerance", "absolute_tolerance", "min_step", "max_step", "log_rejected",
                      "signals", "peak_tolerance"}
-ERROR_TESTS = ("step-doubling", "bounded-difference")  # orchestrator/stepcontrol.py
-DEFAULT_EVENT_TOLERANCE_NS = 1_000_000  # 1 ms: events located to this with step control
-ON_NONFINITE = ("warn", "stop", "ignore")  # what a NaN or infinite output does to a run
 FMU_KEYS = {"fmu", "step_multiple", "parameters", "isolation", "python", "step_timeout"}
 RECORD_KEYS = {"every", "signals", "chunk_size_bytes", "compression"}
 TOP_KEYS = {"base", "include", "simulation", "fmus", "connections", "events", "record", "sweep", "report"}
 _UNIT = re.compile(r"\[([^\[\]]+)\]\s*$")
-
-
-@dataclass(frozen=True)
-class Variable:
-    """One variable of an FMU's model description (what the orchestrator needs of it).
-
-    ``type`` is the master's kind of value, the same for FMI 2.0 and 3.0 (connections, events and checks use
-    it): "Real" | "Integer" | "Boolean" | "String" | "Enumeration". ``fmi_type`` is the FMI type of the
-    variable's get/set calls and value arrays (orchestrator/slaves/base.py): FMI 2.0's "Real", "Integer" (also for an
-    Enumeration), "Boolean", "String"; FMI 3.0's "Float64", "Float32", "Int8" … "UInt64", "Boolean", "String"
-    ("Int64" for an Enumeration); it gives the width of the value in the log and its range in checks.
-    """
-
-    name: str
-    value_reference: int
-    type: str
-    causality: str
-    variability: str
-    unit: str
-    description: str
-    start: Value | None
-    si: tuple[float, float, dict[str, int]] | None = None  # the unit in SI (orchestrator/units.py), if known
-    fmi_type: str = ""  # "" (the default): FMI 2.0, from ``type``
-
-    def __post_init__(self):
-        if not self.fmi_type:
-            object.__setattr__(self, "fmi_type", "Integer" if self.type == "Enumeration" else self.type)
-
-
-@dataclass(frozen=True)
-class FmuModel:
-    """What a model description says about an FMU."""
-
-    path: Path
-    model_name: str
-    model_identifier: str
-    guid: str
-    generation_tool: str
-    version: str
-    variables: Mapping[str, Variable]
-    can_get_and_set_state: bool = False  # canGetAndSetFMUstate: the master may save and restore its state
-    can_serialize_state: bool = False  # canSerializeFMUstate: ... and turn a saved state into bytes
-    fmi_version: str = "2.0"  # "2.0" or "3.0"
-    unsupported: Mapping[str, str] = field(default_factory=dict)  # variables left out of ``variables``: why
-
-    @property
-    def is_fmi3(self) -> bool:
-        """An FMI 3.0 FMU (hosted by ``Fmu3Slave``), not an FMI 2.0 one."""
-        return self.fmi_version.startswith("3.")
-
-
-@dataclass(frozen=True)
-class FmuInstance:
-    """One FMU instance of a scenario."""
-
-    name: str
-    reference: str  # as written: a built-in name or a path
-    model: FmuModel
-    step_multiple: int
-    parameters: Mapping[str, Value]
-    isolation: str | None = None  # "process" | "none" (HOSTINGS); None: the run's policy ([simulation] isolation)
-    python: str | None = None  # the worker's interpreter (absolute path); None: the master's
-    step_timeout_s: float | None = None  # wall time one FMI call may take [s]; None: the run's
-
-
-@dataclass(frozen=True)
-class SignalRef:
-    """``<fmu>.<variable>``."""
-
-    fmu: str
-    variable: str
-
-    def __str__(self) -> str:
-        return f"{self.fmu}.{self.variable}"
-
-
-@dataclass(frozen=True)
-class Connection:
-    """``target = factor·source + offset`` (a unit conversion, or a linear transformation given in the scenario)."""
-
-    source: SignalRef
-    target: SignalRef
-    factor: float = 1.0
-    offset: float = 0.0
-
-    @property
-    def transformed(self) -> bool:
-        return self.factor != 1.0 or self.offset != 0.0
-
-
-@dataclass(frozen=True)
-class Event:
-    """A scheduled change of inputs or tunable parameters, applied before the step that starts at ``at_ns``."""
-
-    at_ns: int
-    changes: tuple[tuple[SignalRef, Value], ...]
-
-
-@dataclass(frozen=True)
-class TriggeredEvent:
-    """A change applied before the first step that starts after the Boolean output ``when`` became true (once;
-    with rollback, at the time it became true, located by bisection)."""
-
-    when: SignalRef
-    changes: tuple[tuple[SignalRef, Value], ...]
-
-
-@dataclass(frozen=True)
-class Record:
-    every: int
-    signals: tuple[str, ...]
-    chunk_size_bytes: int
-    compression: str
-
-
-@dataclass(frozen=True)
-class ReportLine:
-    """One line of the key results a run prints: ``label: value`` of an output at the end of the run."""
-
-    label: str
-    signal: SignalRef
-    format: str
-
-
-@dataclass(frozen=True)
-class StepControl:
-    """``[simulation.step_control]``: tolerances and step bounds of adaptive communication steps
-    (orchestrator/stepcontrol.py)."""
-
-    tolerance: float  # relative, on the coupling signals [1]
-    absolute_tolerance: float  # [unit of each signal]; defaults to ``tolerance``
-    min_step_ns: int
-    max_step_ns: int
-    log_rejected: bool = False  # an /events debug line for every rejected step
-    signals: tuple[str, ...] = ()  # glob patterns of Real outputs the error test measures (see error_test)
-    error_test: str = "step-doubling"  # or "bounded-difference" (ERROR_TESTS)
-    peak_tolerance: float | None = None  # bounded difference: relative bound on a sampled extremum's shortfall [1]
-
-
-@dataclass(frozen=True)
-class Simulation:
-    name: str
-    epoch: datetime
-    start_ns: int
-    stop_ns: int | None
-    stop_when: SignalRef | None
-    step_ns: int
-    algorithm: str
-    description: str = ""
-    on_nonfinite: str = "warn"  # warn | stop | ignore (a NaN or infinite output)
-    step_control: StepControl | None = None  # [simulation.step_control]: adaptive steps (orchestrator.stepcontrol)
-    event_tolerance_ns: int | None = None  # stop_when located by bisection to this (needs FMU state)
-    isolation: str = DEFAULT_ISOLATION  # "auto" | "process" | "none": for every FMU that does not say otherwise
-    step_timeout_s: float | None = None  # wall time one FMI call may take [s]; None: no limit
-
-    @property
-    def rollback(self) -> bool:
-        """The run saves the FMUs' states before every step (step control or exact events)."""
-        return self.step_control is not None or self.event_tolerance_ns is not None
-
-    @property
-    def epoch_ns(self) -> int:
-        """The epoch as Unix time in integer nanoseconds (MCAP log_time of t = 0)."""
-        return (self.epoch - UNIX_EPOCH) // timedelta(microseconds=1) * 1000
-
-    @property
-    def step_s(self) -> float:
-        return self.step_ns / NS_PER_S
-
-    @property
-    def end_ns(self) -> int:
-        """Where the run ends at the latest: ``stop`` or, without one (``stop_when`` only), the last time of the
-        step grid whose log time, epoch + t, MCAP can hold (unsigned 64-bit ns: 2554-07-21T23:34:33Z)."""
-        if self.stop_ns is not None:
-            return self.stop_ns
-        return self.start_ns + (MAX_LOG_TIME_NS - self.epoch_ns - self.start_ns) // self.step_ns * self.step_ns
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A validated scenario; runtime state lives in the execution, never here."""
-
-    file: Path
-    sources: tuple[Path, ...]
-    simulation: Simulation
-    fmus: Mapping[str, FmuInstance]
-    connections: tuple[Connection, ...]
-    events: tuple[Event, ...]
-    record: Record
-    sweep: Mapping[str, Any] = field(default_factory=dict)
-    report: tuple[ReportLine, ...] = ()
-    merged: Mapping[str, Any] = field(default_factory=dict)  # the merged TOML document, for the log
-    origins: Mapping[str, tuple[str, str]] = field(default_factory=dict, compare=False, repr=False)
-    triggered: tuple[TriggeredEvent, ...] = ()  # [[events]] with ``when`` instead of ``at``
-
-    def place(self, key: str) -> tuple[str, str]:
-        """(file, key) where the value at ``key`` of the merged document was written (``compose.Composed``)."""
-        return Composed(dict(self.merged), list(self.sources), dict(self.origins)).place(str(self.file), key)
 
 
 # ----------------------------------------------------------------------------------------------- reading
@@ -738,7 +556,7 @@ class _Checker:
         if parsed < UNIX_EPOCH:
             self.problem(key, f"{show(value)} is before 1970-01-01: MCAP log times (Unix time) cannot hold it")
             return None
-        if _epoch_ns(parsed) > MAX_LOG_TIME_NS:
+        if unix_ns(parsed) > MAX_LOG_TIME_NS:
             self.problem(key, f"{show(value)} is after 2554-07-21T23:34:33Z, the last time that MCAP log times "
                          "(unsigned 64-bit nanoseconds) hold")
             return None
@@ -749,7 +567,7 @@ class _Checker:
         """Every message's log time, epoch + simulated time, must be an unsigned 64-bit count of nanoseconds.
         Without a stop the run ends at the last step whose log time fits (``Simulation.end_ns``): the first
         step at least must."""
-        epoch_ns = _epoch_ns(epoch)
+        epoch_ns = unix_ns(epoch)
         if stop_ns is None and start_ns is not None and step_ns and epoch_ns + start_ns >= 0 and (
                 epoch_ns + start_ns + step_ns > MAX_LOG_TIME_NS):
             self.problem("simulation.stop_when", "without a stop the run ends at the last step whose log time "
@@ -800,7 +618,7 @@ class _Checker:
                     self.check_settable(model, pname, value, f"{prefix}.parameters.{pname}", at_start=True)
                 instances[name] = FmuInstance(name, str(spec.get("fmu")), model, multiple, dict(parameters),
                                               isolation, python, step_timeout_s)
-        self.schedule_period(instances)
+        self.check_schedule(instances)
         return instances
 
     def step_multiple(self, multiple: Any, key: str) -> int:
@@ -813,17 +631,17 @@ class _Checker:
                          f"{(stop_ns - start_ns) / NS_PER_S:g} s")
         return multiple
 
-    def schedule_period(self, instances: Mapping[str, FmuInstance]) -> None:
-        """The master precomputes which FMUs step at k mod lcm(step multiples): that period must be schedulable."""
-        period = 1
-        for name, instance in instances.items():
-            period = math.lcm(period, instance.step_multiple)
-            if period > MAX_SCHEDULE:
-                multiples = ", ".join(f"{n} {i.step_multiple}" for n, i in instances.items())
-                self.problem(f"fmus.{name}.step_multiple", f"the step multiples ({multiples}) repeat only every "
-                             f"{show(period)} steps (their least common multiple); the master schedules at most "
-                             f"{MAX_SCHEDULE}")
-                return
+    def check_schedule(self, instances: Mapping[str, FmuInstance]) -> None:
+        """The master precomputes which FMUs step at k mod lcm(step multiples): that period must be schedulable
+        (``model.schedule_period``, the algorithms' own)."""
+        try:
+            schedule_period(instance.step_multiple for instance in instances.values())
+        except ScheduleTooLong as exc:
+            name = list(instances)[exc.index]
+            multiples = ", ".join(f"{n} {i.step_multiple}" for n, i in instances.items())
+            self.problem(f"fmus.{name}.step_multiple", f"the step multiples ({multiples}) repeat only every "
+                         f"{show(exc.period)} steps (their least common multiple); the master schedules at most "
+                         f"{MAX_SCHEDULE}")
 
     def fmu_model(self, reference: Any, key: str) -> FmuModel | None:
         if not isinstance(reference, str) or not reference:
@@ -1082,10 +900,6 @@ MAX_FORMAT_WIDTH = 100  # a report's format "{:>100000000}" would build a 100 MB
 _LARGEST_DOUBLE = 1.7976931348623157e308
 
 
-def _epoch_ns(epoch: datetime) -> int:
-    return (epoch - UNIX_EPOCH) // timedelta(microseconds=1) * 1000
-
-
 def load_scenario(path: str | Path, overrides: Mapping[str, Value] | None = None, *,
                   resolve: Resolver | None = None) -> Scenario:
     """Read, compose and validate a scenario; raise ``ScenarioError`` listing every problem found.
@@ -1149,34 +963,4 @@ def _with_epoch(instance: FmuInstance, epoch: datetime) -> FmuInstance:
     variable = instance.model.variables.get(EPOCH_PARAMETER)
     if variable is None or variable.type != "String" or EPOCH_PARAMETER in instance.parameters:
         return instance
-    stamp = epoch.isoformat().replace("+00:00", "Z")
-    return replace(instance, parameters={**instance.parameters, EPOCH_PARAMETER: stamp})
-
-
-def effective_isolation(instance: FmuInstance, run_isolation: str) -> str:
-    """An FMU's own ``isolation``, else "process" when it names an interpreter, else the run's policy ("auto" is
-    decided per FMU by orchestrator/hosting.py, which never puts an FMU with a ``step_timeout`` in the master)."""
-    return instance.isolation or ("process" if instance.python else run_isolation)
-
-
-def error_signals(scenario: Scenario) -> list[SignalRef]:
-    """The Real outputs that ``[simulation.step_control] signals`` names (the error test's, besides the
-    connected outputs), in model-description order."""
-    control = scenario.simulation.step_control
-    if control is None or not control.signals:
-        return []
-    return [SignalRef(name, v.name) for name, instance in scenario.fmus.items()
-            for v in instance.model.variables.values() if v.type == "Real" and v.causality == "output"
-            and any(fnmatch.fnmatchcase(f"{name}.{v.name}", pattern) for pattern in control.signals)]
-
-
-def recorded_signals(scenario: Scenario) -> dict[str, list[Variable]]:
-    """Per FMU, the inputs and outputs matched by ``[record] signals``, in model-description order."""
-    chosen: dict[str, list[Variable]] = {}
-    for name, instance in scenario.fmus.items():
-        chosen[name] = [
-            var for var in instance.model.variables.values()
-            if var.causality in ("output", "input")
-            and any(fnmatch.fnmatchcase(f"{name}.{var.name}", pattern) for pattern in scenario.record.signals)
-        ]
-    return chosen
+    return replace(instance, parameters={**instance.parameters, EPOCH_PARAMETER: format_epoch(epoch)})

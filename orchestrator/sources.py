@@ -8,7 +8,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from .errors import InputKindError
-from .scenario import Scenario, Value
+from .model import Scenario, Value
 
 
 def load_source(path: str | Path, overrides: Mapping[str, Value] | None = None, *, fmi: int = 2,

@@ -31,7 +31,7 @@ from typing import Any
 from xml.etree import ElementTree
 
 from .errors import SspExportError
-from .scenario import NS_PER_S, FmuInstance, Scenario, Value, Variable
+from .model import NS_PER_S, FmuInstance, Scenario, Value, Variable
 from .units import si_unit
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"

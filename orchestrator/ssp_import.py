@@ -47,8 +47,9 @@ from xml.etree import ElementTree
 
 from .archives import ArchiveError, archive_problems, copy_member, read_member
 from .errors import Problem, ScenarioError, SspImportError
+from .model import NS_PER_S, FmuModel, Scenario, Value, Variable
 from .resolver import Resolver
-from .scenario import NS_PER_S, FmuModel, Scenario, Value, Variable, load_scenario, read_fmu_model
+from .scenario import load_scenario, read_fmu_model
 from .ssp import (
     FMU_MIME,
     NAMESPACES,

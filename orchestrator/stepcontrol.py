@@ -56,7 +56,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 
 from .algorithms import Algorithm, SlaveLinks
-from .scenario import StepControl
+from .model import StepControl
 from .slaves import Slave
 
 GROWTH_MAX, SHRINK_MIN, SAFETY = 2.0, 0.2, 0.9

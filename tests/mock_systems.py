@@ -12,7 +12,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from orchestrator.execution import run_scenario
-from orchestrator.scenario import NS_PER_S, Connection, Record, Scenario, SignalRef, Simulation
+from orchestrator.model import NS_PER_S, Connection, Record, Scenario, SignalRef, Simulation
 from orchestrator.slaves import MockSlave
 
 

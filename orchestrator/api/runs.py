@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import Problem, RunError, UsageError
+from ..model import Scenario, Value
 from ..outcome import RunSummary
-from ..scenario import Scenario, Value
 from ..sources import load_source
 
 if TYPE_CHECKING:

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import Problem, UsageError
-from ..scenario import Value
+from ..model import Value
 from .runs import check_overrides
 
 if TYPE_CHECKING:

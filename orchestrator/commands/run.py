@@ -17,8 +17,8 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # what a command needs is imported by its handler (a light --help, a fast validate)
     from ..checkpoint import Checkpoint
+    from ..model import Scenario
     from ..outcome import RunSummary
-    from ..scenario import Scenario
 
 EXIT_WRITE_ERROR = 74  # sysexits.h EX_IOERR: the log or the summary could not be written during the run
 

@@ -21,7 +21,7 @@ from .sweep import _terminate_as_interrupt, add_engine_arguments, make_runner, r
 
 if TYPE_CHECKING:  # the study, the sweep engine, the scenario are imported by the handler (a light --help)
     from ..errors import Problem
-    from ..scenario import Value
+    from ..model import Value
     from ..studies import sensitivity as study
 
 DEFAULT_MEMBERS = 16  # orchestrator/studies/sensitivity.py: DEFAULT_MEMBERS

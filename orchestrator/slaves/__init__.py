@@ -11,7 +11,7 @@ an FMU. ``make_slave`` hosts an FMU as ``orchestrator.hosting`` decides.
 from collections.abc import Callable
 
 from ..hosting import Hosting, note_hosted, plan_hosting
-from ..scenario import FmuInstance, FmuModel, Simulation
+from ..model import FmuInstance, FmuModel, Simulation
 from .base import Port, Slave, port_values, ports_by_kind
 from .fmu import FmuSlave
 from .fmu3 import Fmu3Slave

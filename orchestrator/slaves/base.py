@@ -16,7 +16,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from functools import partial
 
-from ..scenario import FmuModel, Value, Variable
+from ..model import FmuModel, Value, Variable
 
 # The C type of one value, per FMI type of the get/set calls (``Variable.fmi_type``), by FMI version.
 FMI2_C_TYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int, "String": ctypes.c_char_p}

@@ -37,7 +37,7 @@ from .. import internals
 from ..archives import ArchiveError
 from ..archives import extract as extract_archive
 from ..errors import FmuError
-from ..scenario import FmuInstance, Value, Variable
+from ..model import FmuInstance, Value, Variable
 from .base import FMI2_C_TYPES, KINDS, Port, Slave, ports_by_kind
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")

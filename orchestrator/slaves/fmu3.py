@@ -28,7 +28,7 @@ from pathlib import Path
 from fmpy.fmi3 import FMU3Slave, fmi3FMUState
 
 from .. import internals
-from ..scenario import FmuInstance, Value, Variable
+from ..model import FmuInstance, Value, Variable
 from .base import FMI3_C_TYPES, Port, Slave
 from .fmu import LOG_TAIL_LINES, STATUS, FmiPorts, FmiStatusMapping, _address_call, _SavedState, runs_python, unpack
 

@@ -42,7 +42,7 @@ from pathlib import Path
 
 from .. import internals
 from ..errors import FmuError, FmuProcessError
-from ..scenario import FmuInstance, Value, Variable
+from ..model import FmuInstance, Value, Variable
 from . import transport as t
 from .base import Port, Slave, c_types_of, variables_by_type
 

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import FmuError
-from ..scenario import FmuInstance, FmuModel, Value, Variable
+from ..model import FmuInstance, FmuModel, Value, Variable
 from .base import Port, Slave, ports_by_kind
 
 OutputFunction = Callable[[float, Mapping[str, Any]], Value]

@@ -23,8 +23,9 @@ from typing import Any
 
 from ..build import REPO_ROOT
 from ..errors import Problem, SweepError
+from ..model import Value
 from ..resolver import BuildingResolver, Resolver
-from ..scenario import COMMAND_LINE, Value, load_scenario
+from ..scenario import COMMAND_LINE, load_scenario
 from ..sweep.cases import Case
 from ..sweep.engine import SweepPlan, SweepReport
 from ..sweep.plan import make_plan

@@ -36,8 +36,9 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import Problem, ScenarioError, SweepError
+from ..model import Scenario, Value
 from ..resolver import BuildingResolver, MappedResolver, Resolver
-from ..scenario import COMMAND_LINE, Scenario, Value, load_scenario, show
+from ..scenario import COMMAND_LINE, load_scenario, show
 from ..sweep.cases import Case, validate_cases
 from ..sweep.engine import DaskRunner, LocalRunner, Runner, SweepPlan, SweepReport, run_sweep
 from ..sweep.results import CaseResult

@@ -20,8 +20,9 @@ from pathlib import Path
 
 from ..compose import toml_value
 from ..errors import Problem, ScenarioError, SweepError
+from ..model import Scenario, Value
 from ..resolver import BuildingResolver, Resolver
-from ..scenario import COMMAND_LINE, Scenario, Value, load_scenario, show
+from ..scenario import COMMAND_LINE, load_scenario, show
 from .spec import RandomRange
 
 CASE_COLUMN = "case"

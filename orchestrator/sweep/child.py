@@ -36,9 +36,9 @@ from multiprocessing.connection import Connection, wait
 from pathlib import Path
 
 from .. import internals
+from ..model import NS_PER_S, Scenario, effective_isolation
 from ..outcome import CaseOutcome, Status
 from ..processes import die_with_parent
-from ..scenario import Scenario
 from .preload import preload
 
 POLL_S = 0.25  # how often a waiting parent checks whether to stop
@@ -131,7 +131,6 @@ def run_checkpointed(task: CaseTask, resumed: CaseOutcome):
     from ..checkpoint import find_checkpoint, scenario_digest
     from ..errors import CheckpointError
     from ..execution import run_scenario
-    from ..scenario import NS_PER_S
     from .results import log_chain, resumed_log
 
     log = Path(task.log_path)
@@ -190,8 +189,6 @@ def case_process_main(conn: Connection, task: CaseTask) -> None:
 
 def _hosts_fmus(scenario: Scenario) -> bool:
     """True when some FMU of the scenario runs in the case's own process (``isolation = "none"``)."""
-    from ..scenario import effective_isolation
-
     return any(effective_isolation(i, scenario.simulation.isolation) == "none" for i in scenario.fmus.values())
 
 

@@ -7,9 +7,10 @@ from pathlib import Path
 
 from ..checkpoint import require_serializable
 from ..errors import CheckpointError, Problem
+from ..model import Value
 from ..outputs import sweep_output_problems
 from ..resolver import BuildingResolver, MappedResolver, Resolver
-from ..scenario import COMMAND_LINE, Value, load_scenario
+from ..scenario import COMMAND_LINE, load_scenario
 from .cases import Case, cases_from_csv, cases_from_grid, cases_from_random, combine, parse_grid, validate_cases
 from .engine import SweepPlan
 from .results import RESUMED

@@ -23,7 +23,7 @@ from collections.abc import Iterable
 from functools import cache
 
 from ..build import _distribution_name, _module_distributions, project_dependencies
-from ..scenario import Scenario
+from ..model import Scenario
 
 BASE = ("orchestrator.sweep.child", "orchestrator.execution", "fmpy", "fmpy.fmi2", "mcap.writer", "numpy",
         "pythonfmu", "pythonfmu.fmi2slave", "scipy.optimize", "threadpoolctl")

@@ -22,8 +22,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..model import Scenario, Value
 from ..outcome import Status
-from ..scenario import Scenario, Value
 
 HASH_FORMAT = "spacecosim-sweep-1"
 FIXED_COLUMNS = ("status", "error", "wall_time_s", "attempts", "log", "hash")

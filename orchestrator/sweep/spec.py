@@ -29,7 +29,8 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import Problem
-from ..scenario import Scenario, Value, show
+from ..model import Scenario, Value
+from ..scenario import show
 
 SWEEP_KEYS = {"name", "outputs", "cases", "grid", "random"}
 RANDOM_KEYS = {"min", "max", "mean", "std", "choices"}

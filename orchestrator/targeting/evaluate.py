@@ -22,9 +22,10 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ScenarioError
+from ..model import Value
 from ..outcome import Status
 from ..resolver import MappedResolver
-from ..scenario import Value, load_scenario
+from ..scenario import load_scenario
 from ..sweep.cases import Case, ValidatedCase
 from ..sweep.engine import Runner, SweepPlan, run_sweep
 from ..sweep.results import CaseResult, ResultStore, case_hash

@@ -223,8 +223,8 @@ def _override_text(text: str) -> Any:
 
 def runnable_problems(scenario) -> list[str]:
     """What a validated scenario must satisfy for its run not to fail on it (each a sentence; [] when fine)."""
-    from orchestrator.algorithms import MAX_SCHEDULE
     from orchestrator.logformat import fmu_topic, reserved_topics
+    from orchestrator.model import MAX_SCHEDULE
     from orchestrator.scenario import CHUNK_SIZE_BYTES, NAME_MAX_BYTES
 
     sim = scenario.simulation
@@ -295,8 +295,9 @@ def make_logs(folder: Path, fmu: Path) -> dict[str, tuple[bytes, set]]:
     Returns name -> (bytes, the set of (topic, log_time, data) of every message written)."""
     from helpers import read_log_messages
 
+    from orchestrator.model import recorded_signals
     from orchestrator.recorder import McapRecorder, Tap
-    from orchestrator.scenario import load_scenario, recorded_signals
+    from orchestrator.scenario import load_scenario
     from orchestrator.slaves import Port
 
     path = folder / "fuzz.toml"

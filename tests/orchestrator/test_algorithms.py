@@ -19,11 +19,7 @@ import pytest
 from mock_systems import RING, jacobi_closed_form, linear, ring, seidel_closed_form
 
 from orchestrator.algorithms import gauss_seidel_order, gauss_seidel_stages, link_slaves, make_algorithm
-from orchestrator.scenario import (
-    NS_PER_S,
-    Connection,
-    SignalRef,
-)
+from orchestrator.model import NS_PER_S, Connection, SignalRef
 from orchestrator.slaves import MockSlave
 
 

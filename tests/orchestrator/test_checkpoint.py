@@ -17,7 +17,7 @@ from orchestrator.checkpoint import NAME_PREFIX, Checkpoint, find_checkpoint, la
 from orchestrator.cli import main
 from orchestrator.errors import CheckpointError, RunInterrupted
 from orchestrator.execution import run_scenario
-from orchestrator.scenario import Event, SignalRef
+from orchestrator.model import Event, SignalRef
 from orchestrator.slaves import MockSlave
 
 NS = 1_000_000_000

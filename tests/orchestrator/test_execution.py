@@ -14,8 +14,9 @@ from helpers import REPO_ROOT, read_log_messages, run_cli
 from mcap.reader import make_reader
 
 from orchestrator.execution import run_scenario
+from orchestrator.model import Variable
 from orchestrator.recorder import McapRecorder, Tap
-from orchestrator.scenario import Variable, load_scenario
+from orchestrator.scenario import load_scenario
 from orchestrator.slaves import Port
 
 

@@ -17,7 +17,8 @@ from helpers import REPO_ROOT, run_python
 
 from orchestrator.cli import main
 from orchestrator.hosting import plan_hosting, scenario_hosting
-from orchestrator.scenario import DEFAULT_ISOLATION, load_scenario
+from orchestrator.model import DEFAULT_ISOLATION
+from orchestrator.scenario import load_scenario
 from orchestrator.slaves import FmuSlave, IsolatedSlave, make_slave
 from orchestrator.ssp import export_ssp
 from orchestrator.ssp_import import load_ssp
@@ -187,7 +188,7 @@ def test_the_policy_holds_for_any_scenario(linear_fmu, tmp_path):
     from hypothesis import strategies as st
 
     from orchestrator.build import builtin_reference
-    from orchestrator.scenario import FmuInstance
+    from orchestrator.model import FmuInstance
 
     base = load_scenario(_two(tmp_path, str(linear_fmu), str(linear_fmu)))
     model = base.fmus["first"].model

@@ -31,7 +31,8 @@ from mcap.reader import make_reader
 from orchestrator.errors import FmuError, FmuProcessError, RunFailed, ScenarioError
 from orchestrator.execution import run_scenario
 from orchestrator.hosting import scenario_hosting
-from orchestrator.scenario import DEFAULT_ISOLATION, HOSTINGS, ISOLATIONS, load_scenario
+from orchestrator.model import DEFAULT_ISOLATION, HOSTINGS, ISOLATIONS
+from orchestrator.scenario import load_scenario
 from orchestrator.slaves import IsolatedSlave
 
 PINNED = json.loads((Path(__file__).resolve().parents[1] / "fixtures" / "pinned" / "summaries.json").read_text())

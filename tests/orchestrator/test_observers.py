@@ -14,9 +14,9 @@ from mock_systems import jacobi_closed_form, linear, ring, run_mocks, scenario_o
 from orchestrator.errors import NonFiniteOutput, RunFailed, RunInterrupted
 from orchestrator.execution import run_scenario
 from orchestrator.manipulators import Manipulator
+from orchestrator.model import NS_PER_S, Connection, Event, SignalRef
 from orchestrator.observers import Observer
 from orchestrator.outcome import Status
-from orchestrator.scenario import NS_PER_S, Connection, Event, SignalRef
 from orchestrator.slaves import MockSlave
 
 

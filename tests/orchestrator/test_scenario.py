@@ -187,7 +187,7 @@ def test_an_epoch_before_unix_time_is_a_problem(oscillator, line, expected):
 def test_the_epoch_is_exact_to_the_microsecond():
     from datetime import UTC, datetime
 
-    from orchestrator.scenario import Simulation
+    from orchestrator.model import Simulation
 
     sim = Simulation("x", datetime(2010, 3, 1, 0, 0, 0, 123456, tzinfo=UTC), 0, None, None, 1, "jacobi")
     assert sim.epoch_ns == 1267401600_123456000  # date -u -d 2010-03-01 +%s = 1267401600
@@ -212,7 +212,7 @@ def test_stop_when_without_stop_is_bounded_by_the_last_log_time(tmp_path, linear
     ``stop_when``, found by validation."""
     from datetime import UTC, datetime
 
-    from orchestrator.scenario import MAX_LOG_TIME_NS, SignalRef, Simulation
+    from orchestrator.model import MAX_LOG_TIME_NS, SignalRef, Simulation
 
     path = tmp_path / "s.toml"
     path.write_text(f"""

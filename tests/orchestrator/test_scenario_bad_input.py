@@ -221,8 +221,8 @@ def test_a_name_too_long_for_the_default_log_file_is_a_problem(write):
 
 
 def test_step_multiples_whose_schedule_period_is_too_long_are_a_problem(write):
-    """lcm(1000, 1001) = 1 001 000 macro steps > algorithms.MAX_SCHEDULE (100 000): the master would refuse."""
-    from orchestrator.algorithms import MAX_SCHEDULE
+    """lcm(1000, 1001) = 1 001 000 macro steps > model.MAX_SCHEDULE (100 000): the master would refuse."""
+    from orchestrator.model import MAX_SCHEDULE
 
     text = GOOD.replace("stop = 1.0", "stop = 100100.0").replace("x0 = 1.0", "x0 = 1.0\n")
     text = text.replace('[fmus.b]\nfmu = "{fmu}"', '[fmus.b]\nfmu = "{fmu}"\nstep_multiple = 1001')

@@ -8,7 +8,8 @@ import pytest
 from mock_systems import linear
 
 from orchestrator.errors import FmuError
-from orchestrator.scenario import FmuInstance, read_fmu_model
+from orchestrator.model import FmuInstance
+from orchestrator.scenario import read_fmu_model
 from orchestrator.slaves import FmuSlave
 
 

@@ -19,8 +19,9 @@ from mock_systems import RING, ring, scenario_of
 from orchestrator.algorithms import link_slaves, make_algorithm
 from orchestrator.errors import ScenarioError
 from orchestrator.execution import run_scenario
+from orchestrator.model import Connection, SignalRef, StepControl
 from orchestrator.outcome import Status
-from orchestrator.scenario import Connection, SignalRef, StepControl, load_scenario
+from orchestrator.scenario import load_scenario
 from orchestrator.slaves import MockSlave
 
 NS = 1_000_000_000
@@ -176,7 +177,7 @@ def test_bad_step_control_is_a_problem_with_its_key(oscillator, text, key):
 
 
 def triggered_run(tmp_path, event_tolerance_ns):
-    from orchestrator.scenario import TriggeredEvent
+    from orchestrator.model import TriggeredEvent
 
     slaves = {**ring(), "flag": flag_at(0.123456789),
               "c": MockSlave("c", inputs={"u": 0.0}, outputs={"y": lambda t, v: v["u"]})}

@@ -16,7 +16,8 @@ from mock_systems import linear, seidel_closed_form
 from orchestrator.algorithms import link_slaves, make_algorithm
 from orchestrator.errors import ScenarioError
 from orchestrator.execution import run_scenario
-from orchestrator.scenario import Connection, SignalRef, load_scenario
+from orchestrator.model import Connection, SignalRef
+from orchestrator.scenario import load_scenario
 from orchestrator.units import conversion, si_unit
 
 
