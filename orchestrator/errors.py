@@ -7,10 +7,27 @@ and for an FMU failure the FMU instance, the FMI call, the simulated time and th
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from .outcome import RunSummary
+
+
+def show(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` for a message, at most ``limit`` characters (a number of 400 digits is described, not
+    printed: Python refuses to print more than 4300)."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 128:
+        try:
+            return f"a whole number of {len(str(abs(value)))} digits"
+        except ValueError:  # beyond sys.get_int_max_str_digits()
+            return f"a whole number of about {int(value.bit_length() * math.log10(2)) + 1} digits"
+    try:
+        text = repr(value)
+    except ValueError:  # a huge integer inside a list or table
+        return f"a {type(value).__name__} holding a huge number"
+    return text if len(text) <= limit else text[:limit - 1] + "…"
 
 
 class SpacecosimError(Exception):

@@ -48,8 +48,9 @@ from xml.etree import ElementTree
 from .archives import ArchiveError, archive_problems, copy_member, read_member
 from .errors import Problem, ScenarioError, SspImportError
 from .model import NS_PER_S, FmuModel, Scenario, Value, Variable
+from .modeldescription import read_fmu_model
 from .resolver import Resolver
-from .scenario import load_scenario, read_fmu_model
+from .scenario import load_scenario
 from .ssp import (
     FMU_MIME,
     NAMESPACES,

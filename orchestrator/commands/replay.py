@@ -146,9 +146,9 @@ def plot_command(args: argparse.Namespace) -> int:
 def drive_command(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
+    from ..compose import parse_override
     from ..replay.drive import DEFAULT_ATOL, DEFAULT_RTOL, drive, format_result
     from ..replay.reader import open_log
-    from ..scenario import parse_override
 
     overrides = dict(parse_override(text) for text in args.overrides)
     for key in overrides:

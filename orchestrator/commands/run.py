@@ -71,7 +71,7 @@ def load(args: argparse.Namespace) -> Scenario:
     (``.ssp``, its unzipped folder, or a bare ``.ssd``) is imported first, its notes on stderr; a folder without a
     system structure, or an FMU, is refused in one line (``InputKindError``): ``sources.load_source``, which
     ``orchestrator.run`` loads through too."""
-    from ..scenario import parse_override
+    from ..compose import parse_override
     from ..sources import load_source
 
     overrides = dict(parse_override(text) for text in args.overrides)

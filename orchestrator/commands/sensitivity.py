@@ -75,7 +75,7 @@ def _nominal(value: Value | None) -> str:
         return "—"
     if isinstance(value, float):
         return f"{value:.12g}"
-    from ..scenario import show
+    from ..errors import show
 
     return show(value) if isinstance(value, str) else str(value)
 
@@ -129,8 +129,8 @@ def report_line(result: study.SensitivityResult) -> str:
 
 
 def parse_overrides(texts: Sequence[str], problems: list[Problem]) -> dict[str, Value]:
+    from ..compose import parse_override
     from ..errors import ScenarioError
-    from ..scenario import parse_override
 
     overrides: dict[str, Value] = {}
     for text in texts:
@@ -145,8 +145,8 @@ def parse_overrides(texts: Sequence[str], problems: list[Problem]) -> dict[str, 
 
 def check_output_file(path: Path | None, option: str, problems: list[Problem]) -> None:
     """A file the command writes at the end: refused now if it names a folder (nothing would be written)."""
+    from ..compose import COMMAND_LINE
     from ..errors import Problem
-    from ..scenario import COMMAND_LINE
 
     if path is None or str(path) == STDOUT:
         return
@@ -171,9 +171,9 @@ def write_json(path: Path, data: object) -> None:
 
 
 def sensitivity_command(args: argparse.Namespace) -> int:
+    from ..compose import COMMAND_LINE
     from ..errors import Problem, SweepError
     from ..resolver import BuildingResolver
-    from ..scenario import COMMAND_LINE
     from ..studies import sensitivity as study
 
     problems: list[Problem] = []

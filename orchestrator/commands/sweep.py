@@ -107,8 +107,8 @@ def resume_hint(report: SweepReport) -> str:
 
 
 def sweep_command(args: argparse.Namespace) -> int:
+    from ..compose import parse_override
     from ..resolver import BuildingResolver
-    from ..scenario import parse_override
     from ..sweep.plan import checkpoint_interval, make_plan
 
     overrides = dict(parse_override(text) for text in args.overrides)

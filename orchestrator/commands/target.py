@@ -100,8 +100,8 @@ def print_result(result, stream=None) -> None:
 
 
 def target_command(args: argparse.Namespace) -> int:
+    from ..compose import parse_override
     from ..resolver import BuildingResolver
-    from ..scenario import parse_override
     from ..targeting import TargetStatus, check_writable, target
 
     overrides = dict(parse_override(text) for text in args.overrides)

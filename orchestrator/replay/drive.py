@@ -30,7 +30,7 @@ from typing import Any
 from ..build import builtin_fmu_path, builtin_reference, ensure_built
 from ..errors import SpacecosimError
 from ..model import FmuInstance
-from ..scenario import read_fmu_model
+from ..modeldescription import read_fmu_model
 from ..slaves import Port, Slave, fmu_slave_class, port_values
 from .reader import NS_PER_S, RunLog, Signal
 

@@ -22,10 +22,11 @@ from pathlib import Path
 from typing import Any
 
 from ..build import REPO_ROOT
+from ..compose import COMMAND_LINE
 from ..errors import Problem, SweepError
 from ..model import Value
 from ..resolver import BuildingResolver, Resolver
-from ..scenario import COMMAND_LINE, load_scenario
+from ..scenario import load_scenario
 from ..sweep.cases import Case
 from ..sweep.engine import SweepPlan, SweepReport
 from ..sweep.plan import make_plan

@@ -35,10 +35,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import Problem, ScenarioError, SweepError
+from ..compose import COMMAND_LINE
+from ..errors import Problem, ScenarioError, SweepError, show
 from ..model import Scenario, Value
 from ..resolver import BuildingResolver, MappedResolver, Resolver
-from ..scenario import COMMAND_LINE, load_scenario, show
+from ..scenario import load_scenario
 from ..sweep.cases import Case, validate_cases
 from ..sweep.engine import DaskRunner, LocalRunner, Runner, SweepPlan, SweepReport, run_sweep
 from ..sweep.results import CaseResult

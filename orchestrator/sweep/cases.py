@@ -18,11 +18,11 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..compose import toml_value
-from ..errors import Problem, ScenarioError, SweepError
+from ..compose import COMMAND_LINE, toml_value
+from ..errors import Problem, ScenarioError, SweepError, show
 from ..model import Scenario, Value
 from ..resolver import BuildingResolver, Resolver
-from ..scenario import COMMAND_LINE, load_scenario, show
+from ..scenario import load_scenario
 from .spec import RandomRange
 
 CASE_COLUMN = "case"

@@ -6,11 +6,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from ..checkpoint import require_serializable
+from ..compose import COMMAND_LINE
 from ..errors import CheckpointError, Problem
 from ..model import Value
 from ..outputs import sweep_output_problems
 from ..resolver import BuildingResolver, MappedResolver, Resolver
-from ..scenario import COMMAND_LINE, load_scenario
+from ..scenario import load_scenario
 from .cases import Case, cases_from_csv, cases_from_grid, cases_from_random, combine, parse_grid, validate_cases
 from .engine import SweepPlan
 from .results import RESUMED

@@ -28,9 +28,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import Problem
+from ..errors import Problem, show
 from ..model import Scenario, Value
-from ..scenario import show
 
 SWEEP_KEYS = {"name", "outputs", "cases", "grid", "random"}
 RANDOM_KEYS = {"min", "max", "mean", "std", "choices"}

@@ -15,10 +15,10 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from ..compose import COMMAND_LINE
 from ..errors import Problem, UsageError
 from ..model import Value
 from ..resolver import BuildingResolver, Resolver
-from ..scenario import COMMAND_LINE
 from .result import TargetResult, TargetStatus, write_evaluations
 from .spec import Achieve, TargetOptions, TargetProblem, Vary, make_problem
 

@@ -16,10 +16,11 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import Problem, ScenarioError, UsageError
+from ..compose import COMMAND_LINE
+from ..errors import Problem, ScenarioError, UsageError, show
 from ..model import Scenario, Value
 from ..resolver import MappedResolver, Resolver
-from ..scenario import COMMAND_LINE, load_scenario, show
+from ..scenario import load_scenario
 
 DEFAULT_RELATIVE_TOLERANCE = 1e-6  # a goal's default tolerance: 1e-6·max(1, |VALUE|) in the output's unit
 DEFAULT_SCAN_POINTS = 9  # the bracketing scan: 9 evenly spaced points, bounds included (8 intervals)

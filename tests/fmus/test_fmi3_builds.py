@@ -22,7 +22,7 @@ from pythonfmu3 import Fmi3Causality, Fmi3Initial, Fmi3Slave, Fmi3Status, Fmi3Va
 from spacecosim_fmukit.fmi3 import Fmi3Facade
 
 from orchestrator.build import builtin_fmu_path, builtin_reference, builtin_sources, ensure_built
-from orchestrator.scenario import read_fmu_model
+from orchestrator.modeldescription import read_fmu_model
 
 PINNED = json.loads((REPO_ROOT / "tests" / "fixtures" / "pinned" / "summaries.json").read_text())
 BUILTIN = ("tether", "radiation", "tps", "helio")

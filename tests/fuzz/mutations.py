@@ -225,7 +225,7 @@ def runnable_problems(scenario) -> list[str]:
     """What a validated scenario must satisfy for its run not to fail on it (each a sentence; [] when fine)."""
     from orchestrator.logformat import fmu_topic, reserved_topics
     from orchestrator.model import MAX_SCHEDULE
-    from orchestrator.scenario import CHUNK_SIZE_BYTES, NAME_MAX_BYTES
+    from orchestrator.validation import CHUNK_SIZE_BYTES, NAME_MAX_BYTES
 
     sim = scenario.simulation
     found = []

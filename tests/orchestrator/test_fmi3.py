@@ -21,9 +21,10 @@ from mock_systems import jacobi_closed_form, seidel_closed_form
 from orchestrator.errors import RunFailed, ScenarioError
 from orchestrator.execution import run_scenario
 from orchestrator.model import FmuInstance
+from orchestrator.modeldescription import read_fmu_model
 from orchestrator.replay.drive import drive
 from orchestrator.replay.reader import open_log
-from orchestrator.scenario import load_scenario, read_fmu_model
+from orchestrator.scenario import load_scenario
 from orchestrator.slaves import Fmu3Slave, FmuSlave, IsolatedSlave, fmu_slave_class
 
 

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import pytest
 
+from orchestrator.compose import parse_override
 from orchestrator.errors import ScenarioError
-from orchestrator.scenario import load_scenario, parse_override
+from orchestrator.scenario import load_scenario
 
 
 def problems_of(path, overrides=None) -> list[str]:

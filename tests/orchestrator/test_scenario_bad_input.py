@@ -7,9 +7,11 @@ from pathlib import Path
 
 import pytest
 
+from orchestrator.compose import parse_override
 from orchestrator.errors import ScenarioError, SweepError
-from orchestrator.scenario import NAME_MAX_BYTES, load_scenario, parse_override
+from orchestrator.scenario import load_scenario
 from orchestrator.sweep.plan import make_plan
+from orchestrator.validation import NAME_MAX_BYTES
 
 GOOD = """\
 [simulation]

@@ -9,7 +9,7 @@ from mock_systems import linear
 
 from orchestrator.errors import FmuError
 from orchestrator.model import FmuInstance
-from orchestrator.scenario import read_fmu_model
+from orchestrator.modeldescription import read_fmu_model
 from orchestrator.slaves import FmuSlave
 
 

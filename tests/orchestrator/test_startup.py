@@ -1,6 +1,6 @@
 """A quick start: ``spacecosim --help`` and ``spacecosim validate`` import neither fmpy nor numpy nor the MCAP
 writer (orchestrator/cli.py imports only the named command's module; the commands import their work's modules
-in their handlers), and a built FMU's model description is read once (orchestrator/scenario.py,
+in their handlers), and a built FMU's model description is read once (orchestrator/modeldescription.py,
 ``read_fmu_model``: kept beside the FMU in the build folder).
 
 The import checks run in fresh interpreters (the pytest process has imported everything).
@@ -17,8 +17,8 @@ from helpers import run_python
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from orchestrator import scenario as scenario_module
-from orchestrator.scenario import MODEL_CACHE_SUFFIX, read_fmu_model
+from orchestrator import modeldescription
+from orchestrator.modeldescription import MODEL_CACHE_SUFFIX, read_fmu_model
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["validate", "scenarios/rlv_release_entry.toml"]],
@@ -63,7 +63,7 @@ def built_copy(built_fmu, tmp_path, monkeypatch):
 
 def test_a_built_fmus_model_is_kept_beside_it_and_read_back_equal(built_copy):
     """The kept model equals what fmpy's reader gives (an independent reading of the same file)."""
-    direct = scenario_module._read_model_description(built_copy)
+    direct = modeldescription._read_model_description(built_copy)
     first = read_fmu_model(built_copy)
     cache = built_copy.with_name(built_copy.name + MODEL_CACHE_SUFFIX)
     assert first == direct and cache.is_file()
@@ -75,7 +75,7 @@ def test_a_kept_model_of_another_file_or_damaged_is_read_again(built_copy, linea
     read_fmu_model(built_copy)
     cache = built_copy.with_name(built_copy.name + MODEL_CACHE_SUFFIX)
     shutil.copy(linear_fmu, built_copy)  # another FMU under the same name: its size and time differ
-    direct = scenario_module._read_model_description(built_copy)
+    direct = modeldescription._read_model_description(built_copy)
     assert read_fmu_model(built_copy) == direct and direct.model_name != "SpacecosimTps"
     cache.write_text('{"format": 1, "stamp": [1, 2], "variables": [["broken"]]')  # not even JSON
     assert read_fmu_model(built_copy) == direct

@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     log_output_level(CosimLogLevel.ERROR)
     step_ns, stop_ns = round(args.step * 1e9), round(args.stop * 1e9)
     if args.scenario is not None:
-        from orchestrator.scenario import parse_override
+        from orchestrator.compose import parse_override
 
         execution, step_ns, stop_ns = execution_from_scenario(
             args.scenario, dict(parse_override(o) for o in args.overrides))

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.scenario import read_fmu_model
+from orchestrator.modeldescription import read_fmu_model
 
 SOURCE = Path(__file__).with_name("fmu_host.c")
 LIBPYTHON = Path(sysconfig.get_config_var("LIBDIR") or "") / (sysconfig.get_config_var("INSTSONAME") or "")
