@@ -12,7 +12,7 @@ references (``resources/helio.fmu``) are then files beside it (``package_files``
   (``ssd:ParameterValues``) or in an ``.ssv`` file (``source``, against the SSD or the component's source), with
   ``prefix``; bindings apply in document order, the system's after the components' (outer level wins). A value
   in another unit than the FMU variable's is converted (``ssd:Units``/``ssv:Units`` base units, or the units
-  spacecosim knows, ``ssp.si_unit``);
+  spacecosim knows, ``units.si_unit``);
 - ``ssd:Connection`` → ``[[connections]]``; a unit conversion between the connectors (km → m) or an
   ``ssc:LinearTransformation`` becomes the connection's ``factor``/``offset`` (the master applies
   target = factor·source + offset); both on one connection, or a mapping transformation, are refused, naming it;
@@ -45,6 +45,8 @@ from typing import Any, BinaryIO
 from urllib.parse import unquote, urlparse
 from xml.etree import ElementTree
 
+import tomli_w
+
 from .archives import ArchiveError, archive_problems, copy_member, read_member
 from .errors import Problem, ScenarioError, SspImportError
 from .model import NS_PER_S, FmuModel, Scenario, Value, Variable
@@ -59,15 +61,14 @@ from .ssp import (
     SC_ANNOTATION,
     SSD_NAME,
     TYPE_ELEMENTS,
-    si_unit,
 )
+from .units import BASE_UNITS, SiUnit, si_unit
+from .units import conversion as si_conversion
 
-BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")  # the SI exponents of ssc:BaseUnit
 GRAPHICAL = {"ElementGeometry", "ConnectorGeometry", "ConnectionGeometry", "SystemGeometry", "GraphicalElements"}
 _INSTANCE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 
-Units = Mapping[str, tuple[float, float, dict[str, int]]]  # unit → (factor, offset, SI exponents)
+Units = Mapping[str, SiUnit]  # unit → (factor, offset, SI exponents): orchestrator/units.py
 
 
 @dataclass
@@ -101,9 +102,10 @@ def _float(text: str | None, default: float | None = None) -> float | None:
 # ----------------------------------------------------------------------------------------------- units
 
 
-def _units(parent: ElementTree.Element | None, prefix: str) -> dict[str, tuple[float, float, dict[str, int]]]:
-    """The ``ssc:Unit`` definitions under ``parent`` (``ssd:Units`` or ``ssv:Units``)."""
-    found: dict[str, tuple[float, float, dict[str, int]]] = {}
+def _units(parent: ElementTree.Element | None, prefix: str) -> dict[str, SiUnit]:
+    """The ``ssc:Unit`` definitions under ``parent`` (``ssd:Units`` or ``ssv:Units``); ``ssc:BaseUnit`` has the
+    exponents of FMI 2.0's ``BaseUnit`` (``units.BASE_UNITS``)."""
+    found: dict[str, SiUnit] = {}
     if parent is None:
         return found
     for unit in parent.iterfind(f"{prefix}:Units/ssc:Unit", NAMESPACES):
@@ -128,10 +130,8 @@ def conversion(source: str, target: str, units: Units) -> tuple[float, float] | 
         unknown = [u for u, d in ((source, a), (target, b)) if d is None]
         return f"unit {' and '.join(map(repr, unknown))} has no definition in the package (ssd:Units) and is not " \
                f"one spacecosim knows"
-    if a[2] != b[2]:
-        return f"{source!r} and {target!r} are not of the same dimension"
-    # SI = f_a·x + o_a = f_b·y + o_b
-    return a[0] / b[0], (a[1] - b[1]) / b[0]
+    found = si_conversion(a, b)
+    return f"{source!r} and {target!r} are not of the same dimension" if found is None else found
 
 
 def _compose(*maps: tuple[float, float]) -> tuple[float, float]:
@@ -778,50 +778,26 @@ def package_files(path: str | Path) -> PackageFiles:
 # ----------------------------------------------------------------------------------------------- TOML
 
 
-def _toml_key(key: str) -> str:
-    return key if _BARE_KEY.fullmatch(key) else json.dumps(key, ensure_ascii=False)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value) if math.isfinite(value) else ("nan" if math.isnan(value) else
-                                                          ("inf" if value > 0 else "-inf"))
-    if isinstance(value, str):
-        return json.dumps(value, ensure_ascii=False)  # JSON's escapes are TOML basic-string escapes
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"no TOML form for {value!r}")
-
-
 def scenario_toml(imported: SspImport, target: Path) -> str:
-    """The scenario document as TOML text for the file ``target`` (FMU paths relative to its folder)."""
+    """The scenario document as TOML text for the file ``target`` (FMU paths relative to its folder), written
+    by tomli-w."""
     document = imported.document
     folder = target.resolve().parent
     lines = [f"# Imported from the SSP package {imported.package.name} by `spacecosim import-ssp`.",
              "# FMUs extracted from the package; edit freely (docs/other-tools.md)."]
     lines += [f"# note: {note}" for note in imported.notes]
-
-    def table(name: str, values: Mapping[str, Any]) -> None:
-        lines.extend(["", f"[{name}]"])
-        lines.extend(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in values.items())
-
-    table("simulation", document["simulation"])
+    fmus = {}
     for instance, spec in document["fmus"].items():
         path = Path(spec["fmu"]).resolve()
         with contextlib.suppress(ValueError):
             path = path.relative_to(folder)
-        table(f"fmus.{instance}", {"fmu": path.as_posix(), **{k: v for k, v in spec.items()
-                                                               if k not in ("fmu", "parameters")}})
+        fmus[instance] = {"fmu": path.as_posix(), **{k: v for k, v in spec.items() if k not in ("fmu", "parameters")}}
         if spec.get("parameters"):
-            table(f"fmus.{instance}.parameters", spec["parameters"])
-    for connection in document["connections"]:
-        lines.extend(["", "[[connections]]"] + [f"{k} = {_toml_value(v)}" for k, v in connection.items()])
-    table("record", document["record"])
-    return "\n".join(lines) + "\n"
+            fmus[instance]["parameters"] = spec["parameters"]
+    parts = [tomli_w.dumps({"simulation": document["simulation"], "fmus": fmus})]
+    parts += [f"[[connections]]\n{tomli_w.dumps(connection)}" for connection in document["connections"]]
+    parts.append(tomli_w.dumps({"record": document["record"]}))  # (tomli-w writes [[tables]] inline)
+    return "\n".join(lines) + "\n\n" + "\n".join(parts)
 
 
 def write_scenario(imported: SspImport, target: str | Path) -> Path:
