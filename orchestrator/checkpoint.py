@@ -1,11 +1,11 @@
 """Checkpoints: the whole state of a run at a communication point, stored in its own MCAP log, to resume from.
 
 ``spacecosim run --checkpoint-every SECONDS`` writes, at the first step end at or after every multiple of
-SECONDS of simulated time, one MCAP attachment named ``checkpoint/<t_ns>`` (media type ``MEDIA_TYPE``) holding
-a ``Checkpoint`` as JSON: every FMU's serialized state (FMI 2.0 §2.1.8, ``fmi2SerializeFMUstate``, base64),
-the master's own state (the algorithm's value arrays, the step counter and time, the scheduled events still to
-come, the ``when`` events not applied yet, the adaptive step size, which outputs were already warned
-non-finite) and a digest of the scenario.
+SECONDS of simulated time, one MCAP attachment named ``checkpoint/<t_ns>`` (media type and names:
+``logformat.CHECKPOINT_*``) holding a ``Checkpoint`` as JSON: every FMU's serialized state (FMI 2.0 §2.1.8,
+``fmi2SerializeFMUstate``, base64), the master's own state (the algorithm's value arrays, the step counter
+and time, the scheduled events still to come, the ``when`` events not applied yet, the adaptive step size,
+which outputs were already warned non-finite) and a digest of the scenario.
 ``spacecosim run SCENARIO --resume LOG`` loads the same scenario (the digest must match), starts the FMUs as a
 run does, restores the last checkpoint of LOG into them and runs on into a new log: the results are those of
 the run that was never interrupted, bit for bit (tests/orchestrator/test_checkpoint.py). Attachments are read
@@ -31,11 +31,9 @@ from pathlib import Path
 from typing import Any
 
 from .errors import CheckpointError
+from .logformat import CHECKPOINT_FORMAT, CHECKPOINT_MEDIA_TYPE, CHECKPOINT_PREFIX
 from .model import NS_PER_S, Scenario
 
-MEDIA_TYPE = "application/vnd.spacecosim.checkpoint+json"
-NAME_PREFIX = "checkpoint/"
-FORMAT = 1
 MAGIC = b"\x89MCAP0\r\n"
 _RECORD = struct.Struct("<BQ")  # an MCAP record's opcode and length
 _ATTACHMENT, _DATA_END, _FOOTER = 0x09, 0x0F, 0x02
@@ -56,7 +54,7 @@ class Checkpoint:
     warned: list[list[str]] = field(default_factory=list)  # [fmu, variable] already warned non-finite
     warnings: list[str] = field(default_factory=list)
     waiting_triggers: list[int] = field(default_factory=list)  # indices of the 'when' events not applied yet
-    format: int = FORMAT
+    format: int = CHECKPOINT_FORMAT
     source: Path | None = field(default=None, compare=False)  # the log it was read from (not stored)
 
     def to_bytes(self) -> bytes:
@@ -70,8 +68,8 @@ class Checkpoint:
     def from_bytes(cls, data: bytes, where: str) -> Checkpoint:
         try:
             raw = json.loads(data)
-            if raw.pop("format", None) != FORMAT:
-                raise ValueError(f"not a checkpoint of format {FORMAT}")
+            if raw.pop("format", None) != CHECKPOINT_FORMAT:
+                raise ValueError(f"not a checkpoint of format {CHECKPOINT_FORMAT}")
             raw["slaves"] = {name: base64.b64decode(state) for name, state in raw["slaves"].items()}
             raw["ports"] = [[_decode(value) for value in values] for values in raw["ports"]]
             return cls(**raw)
@@ -132,7 +130,7 @@ def find_checkpoint(log: Path) -> tuple[Checkpoint, list[str]]:
         if entry.data is not None:
             try:
                 checkpoint = Checkpoint.from_bytes(entry.data, where)
-                if entry.name != f"{NAME_PREFIX}{checkpoint.t_ns}":
+                if entry.name != f"{CHECKPOINT_PREFIX}{checkpoint.t_ns}":
                     raise CheckpointError(f"{where}: a damaged checkpoint (its name does not match the time it holds, "
                                           f"{checkpoint.t_ns} ns)")
             except CheckpointError as exc:
@@ -202,7 +200,7 @@ def _intact_beyond(data, start: int) -> list[_Found]:
     """Checkpoint attachment records at or after ``start`` found by their names (``checkpoint/``), kept when
     their fields parse to the record's length (intact, or failing their CRC: a damaged checkpoint); what
     does not parse there cannot be told to be a record at all."""
-    found, size, prefix = [], len(data), NAME_PREFIX.encode()
+    found, size, prefix = [], len(data), CHECKPOINT_PREFIX.encode()
     at = data.find(prefix, start + _NAME_AT)
     while at != -1:
         record = at - _NAME_AT
@@ -237,7 +235,7 @@ def _attachment(body: bytes, offset: int) -> _Found | None:
         intact = at + 4 == len(body)
     except (struct.error, OverflowError):  # a field cut, or a length beyond any offset
         intact = False
-    if not (name.startswith(NAME_PREFIX) or media_type == MEDIA_TYPE):
+    if not (name.startswith(CHECKPOINT_PREFIX) or media_type == CHECKPOINT_MEDIA_TYPE):
         return None
     if not intact:
         return _Found(name, offset, None, _UNPARSED)

@@ -1,7 +1,8 @@
 """The layout of a spacecosim MCAP log, shared by the writer (``recorder``) and the reader (``replay.reader``).
 
 One place says what a log holds (docs/logs.md): the topic and schema names, the events channel's message
-schema, the channel metadata ``signals`` and the metadata records — the run (``spacecosim``), one per FMU
+schema, the ROS 1 schema of an FMU's channel (``signal_schema``), the names of checkpoint attachments, the
+channel metadata ``signals`` and the metadata records — the run (``spacecosim``), one per FMU
 (``fmu.<name>``), ``connections``, ``events`` and the ``provenance`` of the numerics — as dataclasses with
 ``to_metadata()`` (the MCAP metadata map, every value a string) and ``from_metadata()`` (its inverse; a value
 that is missing or malformed raises ``LogFormatError`` naming the record and the key, never a ``KeyError`` or
@@ -18,16 +19,16 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any, ClassVar
 
 from .errors import LogFormatError
+from .model import NS_PER_S, Variable, unix_ns
 
 LOG_FORMAT = 2  # 1: times as float seconds (no ``log_format`` key); 2: integer nanoseconds
-NS_PER_S = 1_000_000_000
-UNIX_EPOCH = datetime(1970, 1, 1, tzinfo=UTC)
 
 # ----------------------------------------------------------------------------------------------- channels
 EVENTS_TOPIC = "/events"
@@ -51,12 +52,59 @@ EVENTS_MESSAGE_SCHEMA = {
     },
 }
 
+# ----------------------------------------------------------------------------------------------- FMU messages
+# FMI type (Variable.fmi_type: FMI 2.0's, and FMI 3.0's at their own width) -> ROS 1 field type (the recorder writes
+# a message's fields in recorder.FIELD_ORDER of their kinds).
+ROS1_TYPE = {"Real": "float64", "Integer": "int32", "Boolean": "bool", "String": "string",
+             **{t: t.lower() for t in ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
+                                       "Int64", "UInt64")}}
+_FIELD = re.compile(r"[^A-Za-z0-9_]")
+
+
+def field_names(names: Sequence[str]) -> list[str]:
+    """ROS 1 field names for FMU variable names: letters, digits and '_' starting with a letter, unique.
+
+    spacecosim's own variables keep their names; others (``body.r[1]``, ``der(x)``) get '_' for what ROS does
+    not allow and a number when two would clash. The channel metadata maps them back.
+    """
+    fields: list[str] = []
+    taken = {"sim_time_s"}
+    for name in names:
+        candidate = _FIELD.sub("_", name).strip("_") or "signal"
+        if not candidate[0].isalpha():
+            candidate = f"v_{candidate}"
+        unique, n = candidate, 1
+        while unique in taken:
+            n += 1
+            unique = f"{candidate}_{n}"
+        taken.add(unique)
+        fields.append(unique)
+    return fields
+
+
+def signal_schema(fmu: str, variables: Sequence[Variable]) -> str:
+    """The ``ros1msg`` schema of one FMU's channel (``variables`` in message order)."""
+    lines = [f"# spacecosim: the recorded signals of FMU instance '{fmu}', one message per recorded step.",
+             "# Field names are the FMU's variable names; the unit of each is in its name and its comment.",
+             "float64 sim_time_s  # simulated time since the scenario epoch [s]"]
+    for variable, name in zip(variables, field_names([v.name for v in variables]), strict=True):
+        ros_type = ROS1_TYPE[variable.fmi_type]
+        note = " ".join(variable.description.split())
+        unit = f" [{variable.unit}]" if variable.unit and not note.endswith("]") else ""
+        lines.append(f"{ros_type} {name}  # {variable.causality}: {note}{unit}".rstrip())
+    return "\n".join(lines) + "\n"
+
+
 # ----------------------------------------------------------------------------------------------- records
 RUN_METADATA = "spacecosim"
 FMU_METADATA_PREFIX = "fmu."
 CONNECTIONS_METADATA = "connections"
 EVENTS_METADATA = "events"
 PROVENANCE_METADATA = "provenance"
+# A checkpoint (orchestrator/checkpoint.py) is an attachment "checkpoint/<t_ns>" of this media type, JSON.
+CHECKPOINT_MEDIA_TYPE = "application/vnd.spacecosim.checkpoint+json"
+CHECKPOINT_PREFIX = "checkpoint/"
+CHECKPOINT_FORMAT = 1
 VERSION_KEYS = ("package_version", "fmpy_version", "pythonfmu_version", "python_version", "git_revision",
                 "created_utc", "host")
 
@@ -92,8 +140,7 @@ def parse_utc(text: str) -> datetime:
 
 def utc_ns(text: str) -> int:
     """An ISO 8601 UTC time as Unix time in integer nanoseconds (microsecond resolution, exact)."""
-    delta = parse_utc(text) - UNIX_EPOCH
-    return (delta.days * 86_400 + delta.seconds) * NS_PER_S + delta.microseconds * 1000
+    return unix_ns(parse_utc(text))
 
 
 def format_utc(log_time: int) -> str:

@@ -19,8 +19,8 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from .algorithms import SlaveLinks
-from .checkpoint import MEDIA_TYPE, NAME_PREFIX
 from .errors import NonFiniteOutput
+from .logformat import CHECKPOINT_MEDIA_TYPE, CHECKPOINT_PREFIX
 from .model import NS_PER_S, Scenario, SignalRef, Value, Variable, error_signals, recorded_signals
 from .outcome import RunOutcome, RunSummary
 from .progress import Progress
@@ -150,7 +150,8 @@ class CheckpointWriter(Observer):
 
     def step_complete(self, k: int, t_ns: int) -> None:
         if t_ns >= self.next_ns:
-            self.recorder.add_attachment(f"{NAME_PREFIX}{t_ns}", self.capture(k, t_ns).to_bytes(), MEDIA_TYPE)
+            self.recorder.add_attachment(f"{CHECKPOINT_PREFIX}{t_ns}", self.capture(k, t_ns).to_bytes(),
+                                         CHECKPOINT_MEDIA_TYPE)
             self.simulation_initialized(k, t_ns)
 
 

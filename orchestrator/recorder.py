@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import ctypes
 import json
-import re
 import struct
 import sys
 import time
@@ -62,59 +61,21 @@ from .logformat import (
     RunRecord,
     ScheduledEvent,
     SignalField,
+    field_names,
     fmu_schema_name,
     fmu_topic,
     format_epoch,
+    signal_schema,
     signals_to_metadata,
 )
 from .model import Scenario, Variable
 from .slaves import Port
 
-# FMI type (Variable.fmi_type: FMI 2.0's, and FMI 3.0's at their own width) -> ROS 1 field type; a message holds
-# its fields in FIELD_ORDER of their kinds.
-ROS1_TYPE = {"Real": "float64", "Integer": "int32", "Boolean": "bool", "String": "string",
-             **{t: t.lower() for t in ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
-                                       "Int64", "UInt64")}}
 FIELD_ORDER = ("Real", "Integer", "Boolean", "String")
 # a port's ctypes element type -> the struct code of its ROS 1 field (little-endian, standard sizes)
 _STRUCT_CODE = {ctypes.c_double: "d", ctypes.c_float: "f", ctypes.c_int8: "b", ctypes.c_uint8: "B",
                 ctypes.c_int16: "h", ctypes.c_uint16: "H", ctypes.c_int32: "i", ctypes.c_uint32: "I",
                 ctypes.c_int64: "q", ctypes.c_uint64: "Q", ctypes.c_bool: "?"}
-_FIELD = re.compile(r"[^A-Za-z0-9_]")
-
-
-def field_names(names: Sequence[str]) -> list[str]:
-    """ROS 1 field names for FMU variable names: letters, digits and '_' starting with a letter, unique.
-
-    spacecosim's own variables keep their names; others (``body.r[1]``, ``der(x)``) get '_' for what ROS does
-    not allow and a number when two would clash. The channel metadata maps them back.
-    """
-    fields: list[str] = []
-    taken = {"sim_time_s"}
-    for name in names:
-        candidate = _FIELD.sub("_", name).strip("_") or "signal"
-        if not candidate[0].isalpha():
-            candidate = f"v_{candidate}"
-        unique, n = candidate, 1
-        while unique in taken:
-            n += 1
-            unique = f"{candidate}_{n}"
-        taken.add(unique)
-        fields.append(unique)
-    return fields
-
-
-def signal_schema(fmu: str, variables: Sequence[Variable]) -> str:
-    """The ``ros1msg`` schema of one FMU's channel (``variables`` in message order)."""
-    lines = [f"# spacecosim: the recorded signals of FMU instance '{fmu}', one message per recorded step.",
-             "# Field names are the FMU's variable names; the unit of each is in its name and its comment.",
-             "float64 sim_time_s  # simulated time since the scenario epoch [s]"]
-    for variable, name in zip(variables, field_names([v.name for v in variables]), strict=True):
-        ros_type = ROS1_TYPE[variable.fmi_type]
-        note = " ".join(variable.description.split())
-        unit = f" [{variable.unit}]" if variable.unit and not note.endswith("]") else ""
-        lines.append(f"{ros_type} {name}  # {variable.causality}: {note}{unit}".rstrip())
-    return "\n".join(lines) + "\n"
 
 
 def signals_metadata(variables: Sequence[Variable]) -> str:

@@ -221,8 +221,9 @@ def make_checkpoint_log(folder: Path) -> tuple[bytes, set[bytes]]:
     from mcap.reader import make_reader
     from mock_systems import RING, ring, scenario_of
 
-    from orchestrator.checkpoint import NAME_PREFIX, Checkpoint
+    from orchestrator.checkpoint import Checkpoint
     from orchestrator.execution import run_scenario
+    from orchestrator.logformat import CHECKPOINT_PREFIX
 
     slaves = ring()
     log = folder / "checkpoints.mcap"
@@ -230,7 +231,7 @@ def make_checkpoint_log(folder: Path) -> tuple[bytes, set[bytes]]:
                  make_slave=lambda i: slaves[i.name], checkpoint_every_ns=500_000_000)
     with open(log, "rb") as stream:
         written = {Checkpoint.from_bytes(a.data, a.name).to_bytes()
-                   for a in make_reader(stream).iter_attachments() if a.name.startswith(NAME_PREFIX)}
+                   for a in make_reader(stream).iter_attachments() if a.name.startswith(CHECKPOINT_PREFIX)}
     assert len(written) == 4  # at 0.5, 1, 1.5 and 2 s
     return log.read_bytes(), written
 

@@ -13,10 +13,11 @@ import pytest
 from helpers import read_log_messages
 from mock_systems import RING, ring, scenario_of
 
-from orchestrator.checkpoint import NAME_PREFIX, Checkpoint, find_checkpoint, last_checkpoint
+from orchestrator.checkpoint import Checkpoint, find_checkpoint, last_checkpoint
 from orchestrator.cli import main
 from orchestrator.errors import CheckpointError, RunInterrupted
 from orchestrator.execution import run_scenario
+from orchestrator.logformat import CHECKPOINT_PREFIX
 from orchestrator.model import Event, SignalRef
 from orchestrator.slaves import MockSlave
 
@@ -83,7 +84,7 @@ def test_a_log_without_checkpoints_or_a_damaged_one_is_a_clear_error(tmp_path):
     with pytest.raises(CheckpointError, match="has no checkpoint"):
         last_checkpoint(log)
     with pytest.raises(CheckpointError, match="damaged checkpoint"):
-        Checkpoint.from_bytes(b'{"format": 1, "k": 3}', f"{log}: {NAME_PREFIX}0")
+        Checkpoint.from_bytes(b'{"format": 1, "k": 3}', f"{log}: {CHECKPOINT_PREFIX}0")
 
 
 def test_resume_through_the_cli_equals_the_uninterrupted_run(oscillator, tmp_path, run_cli):
@@ -153,14 +154,14 @@ def test_a_flipped_bit_in_the_last_checkpoint_falls_back_to_the_one_before_with_
     log = tmp_path / "first.mcap"
     assert main(["run", str(path), "--log", str(log), "--checkpoint-every", "0.5", *inline]) == 0
     data = bytearray(log.read_bytes())
-    spans = [span for span in _attachment_data_spans(bytes(data)) if span[0].startswith(NAME_PREFIX)]
-    assert [name for name, _, _ in spans] == [f"{NAME_PREFIX}{k * NS // 2}" for k in (1, 2, 3, 4)]
+    spans = [span for span in _attachment_data_spans(bytes(data)) if span[0].startswith(CHECKPOINT_PREFIX)]
+    assert [name for name, _, _ in spans] == [f"{CHECKPOINT_PREFIX}{k * NS // 2}" for k in (1, 2, 3, 4)]
     _flip_a_port_value(data, *spans[-1][1:])
     log.write_bytes(bytes(data))
 
     checkpoint, notes = find_checkpoint(log)
     assert checkpoint.t_ns == round(1.5 * NS)  # the one before the damaged one
-    assert len(notes) == 1 and f"{NAME_PREFIX}{2 * NS}" in notes[0] and "fails its CRC-32" in notes[0]
+    assert len(notes) == 1 and f"{CHECKPOINT_PREFIX}{2 * NS}" in notes[0] and "fails its CRC-32" in notes[0]
     capsys.readouterr()
     assert main(["run", str(path), "--resume", str(log), "--log", str(tmp_path / "second.mcap"),
                  "--summary-json", str(tmp_path / "resumed.json"), *inline]) == 0
@@ -230,5 +231,5 @@ def test_a_sweep_case_passes_a_damaged_checkpoint_over_with_a_note(oscillator, t
     summary = run_checkpointed(CaseTask("case", scenario, str(log), checkpoint_every_ns=NS // 2, resume=True),
                                resumed)
     assert summary.ok and resumed.resumed_from_s == 1.5
-    assert f"{NAME_PREFIX}{2 * NS}" in resumed.note and "fails its CRC-32" in resumed.note
+    assert f"{CHECKPOINT_PREFIX}{2 * NS}" in resumed.note and "fails its CRC-32" in resumed.note
     assert (tmp_path / "case.resumed-1.mcap").exists()

@@ -18,7 +18,8 @@ import pytest
 from helpers import run_cli
 
 from orchestrator.build import FmuSource, build_fmu
-from orchestrator.checkpoint import MEDIA_TYPE, NAME_PREFIX, last_checkpoint
+from orchestrator.checkpoint import last_checkpoint
+from orchestrator.logformat import CHECKPOINT_MEDIA_TYPE, CHECKPOINT_PREFIX
 
 pytestmark = pytest.mark.slow  # sweeps whose cases time out after 6 s, resumed: 4-7 s each
 
@@ -173,7 +174,7 @@ def write_log(path: Path, checkpoint_data: bytes, t_ns: int) -> None:
     with open(path, "wb") as stream:
         writer = Writer(stream)
         writer.start()
-        writer.add_attachment(0, 0, f"{NAME_PREFIX}{t_ns}", MEDIA_TYPE, checkpoint_data)
+        writer.add_attachment(0, 0, f"{CHECKPOINT_PREFIX}{t_ns}", CHECKPOINT_MEDIA_TYPE, checkpoint_data)
         writer.finish()
 
 
