@@ -31,11 +31,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
+from .closest_approach import arc_min_distance
 from .constants import AU_KM, DAY_S, EARTH, FLYBY_PLANETS, GM_SUN_KM3_PER_S2, planet
 from .dates import tt_jd_grid
 from .ephemeris import planet_state_km
 from .flyby import max_turn_angle_rad
-from .kepler import arc_min_distance
 from .lambert import LambertError, solve_lambert
 from .trajectory import FlybyTrajectory, TrajectorySummary
 

@@ -24,11 +24,11 @@ from numpy.typing import NDArray
 from spacecosim_twobody import propagate
 from spacecosim_twobody.vectors import dot3, norm3
 
+from .closest_approach import min_distance_on_interval
 from .constants import AU_KM, DAY_S, EARTH, FLYBY_PLANETS, GM_SUN_KM3_PER_S2, Planet, planet, spe_scale_factor
 from .dates import tt_jd_to_utc
 from .ephemeris import planet_state_km
 from .flyby import max_turn_angle_rad, periapsis_radius_km, soi_crossing_half_time_s, turn_angle_rad
-from .kepler import min_distance_on_interval
 from .lambert import solve_lambert
 
 

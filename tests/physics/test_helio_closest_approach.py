@@ -11,14 +11,14 @@ import math
 
 import numpy as np
 import pytest
-from spacecosim_helio.constants import AU_KM, DAY_S, GM_SUN_KM3_PER_S2
-from spacecosim_helio.kepler import (
+from spacecosim_helio.closest_approach import (
     angular_momentum,
     arc_min_distance,
     min_distance_on_interval,
     next_periapsis,
     specific_energy,
 )
+from spacecosim_helio.constants import AU_KM, DAY_S, GM_SUN_KM3_PER_S2
 from spacecosim_twobody import propagate
 
 MU_EARTH_CURTIS = 398600.0
