@@ -8,8 +8,9 @@ The execution calls every observer at three points::
 
 ``step_complete`` may return a message: a request to end the run as *stopped* with that message (the
 ``stop_when`` condition does so). It is called at every step, so implementations keep it to a test and array
-reads: no lookups by name, no allocation. Observers of this module: the MCAP recording, the progress bar, the
-``stop_when`` condition and the run summary.
+reads: no lookups by name, no allocation. Observers of this module: the ``stop_when`` condition
+(``StopCondition``), the progress bar, the run summary (``SummaryObserver``), the non-finite check, the
+checkpoints (``CheckpointWriter``: attachments in the log) and the MCAP recording (``RecordingObserver``).
 """
 
 from __future__ import annotations
