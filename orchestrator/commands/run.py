@@ -17,8 +17,8 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # what a command needs is imported by its handler (a light --help, a fast validate)
     from ..checkpoint import Checkpoint
+    from ..model import Scenario
     from ..outcome import RunSummary
-    from ..scenario import Scenario
 
 EXIT_WRITE_ERROR = 74  # sysexits.h EX_IOERR: the log or the summary could not be written during the run
 
@@ -71,7 +71,7 @@ def load(args: argparse.Namespace) -> Scenario:
     (``.ssp``, its unzipped folder, or a bare ``.ssd``) is imported first, its notes on stderr; a folder without a
     system structure, or an FMU, is refused in one line (``InputKindError``): ``sources.load_source``, which
     ``orchestrator.run`` loads through too."""
-    from ..scenario import parse_override
+    from ..compose import parse_override
     from ..sources import load_source
 
     overrides = dict(parse_override(text) for text in args.overrides)
