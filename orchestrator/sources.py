@@ -19,9 +19,22 @@ def load_source(path: str | Path, overrides: Mapping[str, Value] | None = None, 
     (``InputKindError``). ``spacecosim run`` and ``validate`` load through this."""
     from .resolver import BuildingResolver
     from .scenario import load_scenario
-    from .ssp_import import SSD_NAME, load_ssp, package_kind
 
     path = Path(path)
+    if path.suffix.lower() != ".toml" or path.is_dir():  # a scenario file, the common case, imports no SSP code
+        imported = _refuse_or_import(path, overrides, fmi, note)
+        if imported is not None:
+            return imported
+    return load_scenario(path, overrides, resolve=BuildingResolver(fmi))
+
+
+def _refuse_or_import(path: Path, overrides: Mapping[str, Value] | None, fmi: int,
+                      note: Callable[[str], None] | None) -> Scenario | None:
+    """An SSP package imported, a folder without a system structure or an FMU refused; None for anything
+    else (read as a scenario file)."""
+    from .resolver import BuildingResolver
+    from .ssp_import import SSD_NAME, load_ssp, package_kind
+
     if package_kind(path) is not None:
         scenario, notes = load_ssp(path, overrides, resolve=BuildingResolver(fmi))
         for text in notes:
@@ -34,4 +47,4 @@ def load_source(path: str | Path, overrides: Mapping[str, Value] | None = None, 
     if path.suffix.lower() == ".fmu" and path.is_file():
         raise InputKindError(f"{path} is an FMU, not a scenario: name it in a scenario file (.toml), "
                              f"[fmus.NAME] fmu = \"{path}\" (docs/orchestrator.md, \"Scenario files\")")
-    return load_scenario(path, overrides, resolve=BuildingResolver(fmi))
+    return None

@@ -55,10 +55,11 @@ def test_a_named_command_imports_only_its_module():
 @pytest.fixture
 def built_copy(built_fmu, tmp_path, monkeypatch):
     """A copy of the built TPS FMU in a build folder of its own (``SPACECOSIM_BUILD_DIR``)."""
+    built = built_fmu("tps")  # before the build folder moves: built_fmu builds where SPACECOSIM_BUILD_DIR says
     folder = tmp_path / "build"
     folder.mkdir()
     monkeypatch.setenv("SPACECOSIM_BUILD_DIR", str(folder))
-    return shutil.copy(built_fmu("tps"), folder / "tps.fmu")
+    return shutil.copy(built, folder / "tps.fmu")
 
 
 def test_a_built_fmus_model_is_kept_beside_it_and_read_back_equal(built_copy):
