@@ -6,21 +6,21 @@
 (``replay.export.rows``): FMUs recorded at the same time share a row; a signal not recorded at a row's time is
 missing there (NaN, or None for a String).
 
-Only the channels of the chosen signals are decoded, and each value is appended to a typed ``array.array``
-(8 bytes a value) as it is read: the memory is the columns, not the messages (docs/api.md gives the bound
-measured on a 10⁶-message log).
+Only the channels of the chosen signals are read, in bulk where their messages are of a fixed layout
+(``replay.columns.read_columns``: numpy views of each chunk's messages, only the chosen fields copied out), one
+message at a time otherwise (a channel with String fields): the memory is the columns, not the messages
+(docs/api.md gives the time and the bound measured on a 10⁶-message log).
 """
 
 from __future__ import annotations
 
-import math
-from array import array
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import SpacecosimError, UsageError
+from ..replay.columns import read_columns
 from ..replay.reader import NS_PER_S, RunLog, Signal, select_signals
 from ..replay.reader import open_log as open_run_log
 
@@ -71,53 +71,26 @@ def _patterns(patterns: tuple[Any, ...]) -> list[str]:
 
 
 def read_arrays(log: RunLog, signals: list[Signal]) -> SignalArrays:
-    """The columns of ``signals`` read from ``log`` (see the module docstring)."""
+    """The columns of ``signals`` read from ``log`` (see the module docstring): ``replay.columns.read_columns``,
+    then an Integer or Boolean column with a value at every row as int64 or bool."""
     import numpy as np
 
-    by_topic: dict[str, list[tuple[int, Signal]]] = {}
-    for index, signal in enumerate(signals):
-        by_topic.setdefault(f"/{signal.fmu}", []).append((index, signal))
-    log_times = array("q")
-    sim_times = array("d")
-    numeric = [s.type != "string" for s in signals]
-    columns: list[Any] = [array("d") if n else [] for n in numeric]
-    filled = [0] * len(signals)  # rows that have a value, per column
-    row = -1
-    current: int | None = None
-    for message in log.messages(topics=list(by_topic)):
-        if message.log_time != current:
-            current = message.log_time
-            row += 1
-            data = message.decode()
-            log_times.append(current)
-            sim_times.append(float(data.get(TIME_COLUMN, log.sim_time_s(current))))
-            for column, is_number in zip(columns, numeric, strict=True):  # a gap until a value comes
-                column.append(math.nan if is_number else None)
-        else:
-            data = message.decode()
-        for index, signal in by_topic[message.channel.topic]:
-            if signal.name in data:
-                value = data[signal.name]
-                if numeric[index]:
-                    value = math.nan if value is None else float(value)
-                columns[index][row] = value
-                filled[index] += 1
-    rows = row + 1
+    columns = read_columns(log, signals)
+    rows = len(columns)
     values: dict[str, np.ndarray] = {}
-    for signal, column, count in zip(signals, columns, filled, strict=True):
+    for signal, column, count in zip(signals, columns.values, columns.filled, strict=True):
         if signal.type == "string":
             out = np.empty(rows, dtype=object)
             out[:] = column
         else:
-            out = np.frombuffer(column, dtype=np.float64) if rows else np.empty(0)
+            out = column
             if count == rows and signal.type == "integer":
                 out = out.astype(np.int64)
             elif count == rows and signal.type == "boolean":
                 out = out.astype(bool)
         values[signal.key] = out
-    return SignalArrays(np.frombuffer(sim_times, dtype=np.float64) if rows else np.empty(0),
-                        np.frombuffer(log_times, dtype=np.int64) if rows else np.empty(0, dtype=np.int64),
-                        values, {s.key: s.unit for s in signals}, {s.key: s for s in signals})
+    return SignalArrays(columns.sim_time_s, columns.log_time_ns, values, {s.key: s.unit for s in signals},
+                        {s.key: s for s in signals})
 
 
 def to_frame(arrays: SignalArrays, *, units_in_columns: bool = False) -> pd.DataFrame:

@@ -138,7 +138,19 @@ def _crc(stream: BinaryIO, start: int, end: int) -> int:
 
 
 def chunk_records(chunk: Chunk, require_crc: bool = False) -> list[Any]:
-    """The records inside a chunk, decompressed (capped at its declared size) and checked against its CRC;
+    """The records inside a chunk, decompressed (capped at its declared size) and checked against its CRC
+    (``chunk_data``); ``ValueError`` saying what is wrong otherwise."""
+    data = chunk_data(chunk, require_crc)
+    try:
+        return breakup_chunk(Chunk(compression="", data=data, message_end_time=chunk.message_end_time,
+                                   message_start_time=chunk.message_start_time, uncompressed_crc=0,
+                                   uncompressed_size=len(data)))
+    except Exception as exc:  # noqa: BLE001 - a record inside that does not parse
+        raise ValueError(f"a record inside it cannot be read ({type(exc).__name__}: {exc})") from None
+
+
+def chunk_data(chunk: Chunk, require_crc: bool = False) -> bytes:
+    """The records of a chunk as bytes, decompressed (capped at its declared size) and checked against its CRC;
     ``ValueError`` saying what is wrong otherwise. A chunk whose CRC is 0 (not computed) is refused when
     ``require_crc``: nothing else vouches for its records then (the data section's CRC fails or is absent)."""
     size = chunk.uncompressed_size
@@ -175,12 +187,7 @@ def chunk_records(chunk: Chunk, require_crc: bool = False) -> list[Any]:
                          "it declares")
     if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
         raise ValueError("its records fail the chunk's CRC")
-    try:
-        return breakup_chunk(Chunk(compression="", data=data, message_end_time=chunk.message_end_time,
-                                   message_start_time=chunk.message_start_time, uncompressed_crc=0,
-                                   uncompressed_size=size))
-    except Exception as exc:  # noqa: BLE001 - a record inside that does not parse
-        raise ValueError(f"a record inside it cannot be read ({type(exc).__name__}: {exc})") from None
+    return data
 
 
 def _read_capped(read, cap: int) -> bytes:
@@ -201,6 +208,13 @@ def chunk_messages(stream: BinaryIO, place: ChunkPlace) -> list[Message]:
     stream.seek(place.offset)
     records = chunk_records(parse_record(stream.read(place.length)))
     return sorted((r for r in records if isinstance(r, Message)), key=lambda m: m.log_time)
+
+
+def chunk_bytes(stream: BinaryIO, place: ChunkPlace) -> bytes:
+    """The records of a chunk as bytes, decompressed and checked (``chunk_data``): for readers that parse
+    them in bulk (``replay.columns``)."""
+    stream.seek(place.offset)
+    return chunk_data(parse_record(stream.read(place.length)))
 
 
 def messages_in_time_order(stream: BinaryIO, chunks: list[ChunkPlace], keep) -> Iterator[Message]:

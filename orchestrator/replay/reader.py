@@ -58,7 +58,7 @@ from ..logformat import (
     format_utc,
     signals_from_metadata,
 )
-from .mcapfile import MAGIC, Contents, messages_in_time_order, read_contents
+from .mcapfile import MAGIC, Contents, chunk_bytes, messages_in_time_order, read_contents
 
 __all__ = ["EVENTS_TOPIC", "NS_PER_S", "FmuRecord", "LogChannel", "LogMessage", "ProvenanceRecord", "RunLog",
            "RunRecord", "ScheduledEvent", "Signal", "format_utc", "open_log", "select_signals", "series"]
@@ -98,6 +98,7 @@ class LogChannel:
     message_count: int
     signals: tuple[Signal, ...]  # empty for channels that are not an FMU's (``/events``)
     decoder: Callable[[bytes], dict[str, Any]] | None = field(default=None, compare=False, repr=False)
+    fields: tuple[str, ...] = ()  # the ROS 1 field of each of ``signals`` (``recorder.field_names``)
 
     @property
     def fmu(self) -> str | None:
@@ -181,7 +182,7 @@ class RunLog:
                                entry.causality, entry.description) for entry in table)
         return LogChannel(channel.id, channel.topic, channel.message_encoding, schema.name if schema else "",
                           schema.encoding if schema else "", schema.data if schema else b"", dict(channel.metadata),
-                          counts.get(channel.id, 0), signals, decoder)
+                          counts.get(channel.id, 0), signals, decoder, tuple(entry.field for entry in table))
 
     # ------------------------------------------------------------------ what the log holds
     @property
@@ -232,6 +233,27 @@ class RunLog:
         except ValueError as exc:  # a chunk that read at open and not now: the file changed under us
             raise LogFormatError(f"{self.path}: a chunk cannot be read any more ({exc}); was the file changed "
                                  "while it was open?") from None
+
+    def chunk_data(self) -> Iterator[bytes] | None:
+        """For bulk readers (``replay.columns``): the records of each chunk as bytes, in the order ``messages``
+        merges them (chunk start time, then file offset), or None when the log also holds messages outside
+        chunks (those only ``messages`` reads). ``LogFormatError`` as ``messages``."""
+        if self._contents.loose:
+            return None
+
+        def chunks() -> Iterator[bytes]:
+            for place in sorted(self._contents.chunks, key=lambda c: (c.start, c.offset)):
+                try:
+                    yield chunk_bytes(self._stream, place)
+                except ValueError as exc:  # as in ``messages``: a chunk that read at open and not now
+                    raise LogFormatError(f"{self.path}: a chunk cannot be read any more ({exc}); was the file "
+                                         "changed while it was open?") from None
+
+        return chunks()
+
+    def channels_by_id(self) -> dict[int, LogChannel]:
+        """Every channel by its id (``channels`` holds one per topic)."""
+        return dict(self._by_id)
 
     # ------------------------------------------------------------------ life cycle
     def close(self) -> None:
