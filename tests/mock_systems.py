@@ -69,3 +69,43 @@ def run_mocks(slaves, tmp_path=None, *, connections=RING, **kwargs):
     log = None if tmp_path is None else tmp_path / "mock.mcap"
     return run_scenario(scenario, log_path=log, record=log is not None, make_slave=lambda i: slaves[i.name],
                         overwrite=True)  # a test may run several systems into the same file
+
+
+def write_ring_log(path: Path, *, step_s: float, steps: int) -> float:
+    """The log ``run_mocks(ring(), …, step_s=step_s, stop_s=steps·step_s)`` writes, written by the project's
+    recorder without the master (a third of the time): the same channels, schemas and messages, bit for bit
+    (tests/orchestrator/test_api.py checks it against a run), the ring's Jacobi scheme computed as the mock
+    slaves compute it. Returns x_a at the end (the run's output ``a.y``: ``jacobi_closed_form``)."""
+    from orchestrator.logformat import RunRecord, format_epoch
+    from orchestrator.recorder import McapRecorder, Tap
+    from orchestrator.scenario import Variable
+    from orchestrator.slaves.base import Port
+
+    reals = [Variable(v, k, "Real", causality, "continuous", "", f"{v} (mock)", None)
+             for k, (v, causality) in enumerate((("u", "input"), ("y", "output"), ("t_end_s", "output")))]
+    integers = [Variable("steps", 3, "Integer", "output", "discrete", "", "steps (mock)", None)]
+    sim = scenario_of(ring(), RING, step_s=step_s, stop_s=steps * step_s).simulation
+    ports = {name: (Port("Real", reals), Port("Integer", integers)) for name in ("a", "b")}
+    with McapRecorder(path, sim.epoch_ns, overwrite=True) as recorder:
+        recorder.add_metadata(RunRecord.record_name, RunRecord(
+            sim.name, "mock.toml", sim.description, format_epoch(sim.epoch), sim.start_ns, sim.stop_ns, None,
+            sim.step_ns, sim.algorithm, 1).to_metadata())
+        for name, (real_port, integer_port) in ports.items():
+            recorder.add_fmu(name, reals + integers, [Tap.of_port(real_port), Tap.of_port(integer_port)],
+                             {"guid": f"{{mock-{name}}}", "model_name": f"mock_{name}"})
+        (ra, ia), (rb, ib) = ports["a"], ports["b"]
+        write_a, write_b = recorder.writer("a"), recorder.writer("b")
+        step_ns, h = sim.step_ns, sim.step_ns / NS_PER_S
+        xa, xb = 1.0, 0.0  # ring(): a: x' = 1.0·u, x0 = 1; b: x' = -1.0·u, x0 = 0
+        ra.values[:], rb.values[:] = [0.0, xa, 0.0], [1.0, xb, 0.0]
+        write_a(0)
+        write_b(0)
+        for k in range(1, steps + 1):
+            ua, ub = xb, xa  # Jacobi: each input is the other's output at the step's start
+            xa, xb = xa + h * 1.0 * ua, xb + h * -1.0 * ub
+            t_end_s = (k - 1) * step_ns / NS_PER_S + h
+            ra.values[:], rb.values[:] = [ua, xa, t_end_s], [ub, xb, t_end_s]
+            ia.values[0] = ib.values[0] = k
+            write_a(k * step_ns)
+            write_b(k * step_ns)
+    return xa

@@ -14,7 +14,6 @@ import json
 import math
 import sys
 import time
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,7 @@ import pytest
 from helpers import REPO_ROOT, run_cli, run_python
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from mock_systems import jacobi_closed_form, ring, run_mocks
+from mock_systems import jacobi_closed_form, ring, run_mocks, write_ring_log
 
 import orchestrator
 from orchestrator import open_log, run, sweep
@@ -176,25 +175,57 @@ def _small_log(tmp_path_factory) -> Path:
 MEMORY_BOUND_MB = 40  # docs/api.md: reading one signal of a 10⁶-message log (5·10⁵ rows) as arrays
 
 
-@pytest.mark.slow
+def test_the_ring_log_is_a_runs_log(tmp_path):
+    """``write_ring_log`` (the memory test's log) writes what a run of the mock ring records, bit for bit."""
+    run_mocks(ring(), tmp_path, step_s=1e-3, stop_s=2.0)
+    x_a = write_ring_log(tmp_path / "written.mcap", step_s=1e-3, steps=2000)
+
+    def recorded(path):
+        with open_log(path) as log:
+            return ([(m.channel.topic, m.log_time, m.data) for m in log.raw.messages() if m.channel.fmu],
+                    {t: (c.schema_data, c.metadata) for t, c in log.channels.items() if c.fmu})
+
+    assert recorded(tmp_path / "written.mcap") == recorded(tmp_path / "mock.mcap")
+    with open_log(tmp_path / "mock.mcap") as log:
+        assert len(log.arrays("a.y")) == 2001 and log.arrays("a.y")["a.y"][-1] == x_a
+
+
 def test_memory_of_a_million_message_log(tmp_path):
-    """Two mock slaves at 1 ms for 500 s: 10⁶ messages (37 MB of MCAP). Reading one signal keeps three columns
-    of 5·10⁵ values (time, log time, value: 12 MB) plus the reader's chunk buffers, far below the messages'
-    decoded size (10⁶ dicts: ~1 GB), and gives the linear system's own values (x_a at the end: the run's output)."""
-    summary = run_mocks(ring(), tmp_path, step_s=1e-3, stop_s=500.0)
-    assert summary.messages_recorded >= 1_000_000
-    tracemalloc.start()
-    try:
+    """Two mock slaves at 1 ms for 500 s: 10⁶ messages (37 MB of MCAP; written as a run writes them:
+    ``write_ring_log``). Reading one signal in a fresh process raises its peak resident memory (VmHWM, over
+    its resident memory after its imports) by the columns (time, log time, value: 12 MB) and the bulk
+    reading's pieces, far below the messages' decoded size (10⁶ dicts: ~1 GB), and gives the linear system's
+    own values (x_a at the end: the run's output, ``jacobi_closed_form``)."""
+    x_a = write_ring_log(tmp_path / "mock.mcap", step_s=1e-3, steps=500_000)
+    assert x_a == jacobi_closed_form(1e-3, 500_000)[0]
+    if not Path("/proc/self/status").exists():
+        pytest.skip("the peak resident memory of a process is read from /proc/self/status (Linux)")
+    done = run_python(f"""
+        import json, time
+        import numpy, zstandard
+        import orchestrator.api.signals
+        from orchestrator import open_log
+
+        def memory_kb(key):  # VmRSS: resident now; VmHWM: its peak (not inherited across exec, unlike ru_maxrss)
+            for line in open("/proc/self/status"):
+                if line.startswith(key + ":"):
+                    return int(line.split()[1])
+
+        before_kb = memory_kb("VmRSS")
         started = time.perf_counter()
-        with open_log(tmp_path / "mock.mcap") as log:
+        with open_log({str(tmp_path / "mock.mcap")!r}) as log:
+            messages = log.raw.message_count
             arrays = log.arrays("a.y")
-        _, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
-    print(f"read {len(arrays)} rows in {time.perf_counter() - started:.1f} s, peak {peak / 1e6:.1f} MB",
+        print(json.dumps({{"seconds": time.perf_counter() - started, "messages": messages, "rows": len(arrays),
+                          "last": float(arrays["a.y"][-1]), "peak_mb": (memory_kb("VmHWM") - before_kb) / 1024}}))
+    """)
+    assert done.returncode == 0, done.stderr
+    read = json.loads(done.stdout)
+    print(f"read {read['rows']} rows in {read['seconds']:.1f} s, peak RSS +{read['peak_mb']:.1f} MB",
           file=sys.stderr)
-    assert len(arrays) == 500_001 and arrays["a.y"][-1] == summary.outputs["a.y"]
-    assert peak < MEMORY_BOUND_MB * 1e6
+    assert read["messages"] >= 1_000_000
+    assert read["rows"] == 500_001 and read["last"] == x_a
+    assert read["peak_mb"] < MEMORY_BOUND_MB
 
 
 def test_demo_notebook_executes(tmp_path):
