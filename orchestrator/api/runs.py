@@ -1,10 +1,12 @@
 """``run(scenario, …) -> Run``: one co-simulation from Python, what ``spacecosim run`` does (docs/api.md).
 
-``load_source`` (orchestrator/sources.py) is the loading both use (a scenario file, or an SSP package imported
-first), ``run`` adds the
-keyword options a notebook user reaches for and wraps the ``RunSummary`` of ``execution.run_scenario`` in a
-``Run``: its status, outputs and statistics, its recorded signals read back from the log (``signals``,
-``arrays``), a plot and a Jupyter representation.
+``run`` and ``spacecosim run`` (orchestrator/commands/run.py) are thin callers of the same two functions:
+``load_source`` (orchestrator/sources.py: a scenario file with its overrides, or an SSP package imported first)
+and ``execute`` (a loaded scenario and the run's options to a finished ``Run``). ``run`` checks the keyword
+options a notebook user reaches for (the project's ``UsageError``); the CLI checks its output paths and
+checkpoint options, then prints the ``Run``'s summary. A ``Run`` wraps the ``RunSummary`` of
+``execution.run_scenario``: its status, outputs and statistics, its recorded signals read back from the log
+(``signals``, ``arrays``), a plot and a Jupyter representation.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.figure import Figure
 
+    from ..checkpoint import Checkpoint
     from .signals import Log, SignalArrays
 
 AUTO = "auto"  # log=AUTO: logs/<name>-<UTC stamp>.mcap (or in output_dir)
@@ -89,8 +92,6 @@ def run(scenario: str | Path | Scenario, set: Mapping[str, Value] | None = None,
     ``ScenarioError`` for a bad scenario or override, ``RunFailed`` when an FMU fails and ``RunInterrupted``
     on Ctrl-C (both carry ``.summary`` and ``.run``; the log is finished and readable).
     """
-    from ..execution import run_scenario
-
     problems = _check_arguments(scenario, stop, isolation, log, output_dir, progress, fmi)
     if problems:
         raise UsageError(problems, "arguments")
@@ -106,14 +107,29 @@ def run(scenario: str | Path | Scenario, set: Mapping[str, Value] | None = None,
         loaded = scenario
     else:
         loaded = load_source(scenario, overrides, fmi=fmi)
+    return execute(loaded, log=log, output_dir=output_dir, progress=progress)
+
+
+def execute(scenario: Scenario, *, log: str | Path | None = AUTO, output_dir: str | Path | None = None,
+            progress: bool = True, overwrite: bool = False, checkpoint_every_ns: int | None = None,
+            resume: Checkpoint | None = None) -> Run:
+    """Run a loaded scenario to its end and return the ``Run``: the one path of ``run()`` and of
+    ``spacecosim run`` (orchestrator/commands/run.py) from a scenario and the run's options to a finished run
+    (``execution.run_scenario``). ``log``: ``"auto"``, a path, or None (no log); ``overwrite`` lets it replace
+    a file; ``checkpoint_every_ns`` and ``resume`` (a ``checkpoint.Checkpoint``) are ``--checkpoint-every`` and
+    ``--resume``, checked by the caller. ``RunFailed`` and ``RunInterrupted`` carry ``.run`` as well as
+    ``.summary``."""
+    from ..execution import run_scenario
+
     path = None if log is None or log == AUTO else Path(log)
     try:
-        summary = run_scenario(loaded, None if output_dir is None else Path(output_dir), log_path=path,
-                               record=log is not None, progress=progress)
+        summary = run_scenario(scenario, None if output_dir is None else Path(output_dir), log_path=path,
+                               record=log is not None, progress=progress, checkpoint_every_ns=checkpoint_every_ns,
+                               resume=resume, overwrite=overwrite)
     except RunError as exc:
-        exc.run = Run(exc.summary, loaded)
+        exc.run = Run(exc.summary, scenario)
         raise
-    return Run(summary, loaded)
+    return Run(summary, scenario)
 
 
 @dataclass

@@ -1,7 +1,8 @@
 """``sweep(scenario, grid=… | cases=…) -> DataFrame``: the sweep engine of ``spacecosim sweep`` from Python.
 
-The cases are planned by ``sweep.plan.make_plan`` and run by ``sweep.engine.run_sweep`` on a ``LocalRunner``
-or a ``DaskRunner``, into the same folder, records and results table as the CLI: a case already done (same
+The cases are planned by ``sweep.plan.make_plan`` and run by ``run_plan`` (``sweep.engine.run_sweep`` on a
+``LocalRunner`` or a ``DaskRunner``), the two functions ``spacecosim sweep`` runs through too, into the same
+folder, records and results table as the CLI: a case already done (same
 case hash) is not run again unless ``force``. The frame has one row per case (index ``case``): its parameters,
 the tabulated outputs, then ``status``, ``error``, ``wall_time_s``, ``attempts``, ``log`` and ``hash``, the
 columns of ``results.csv`` with typed values (docs/api.md).
@@ -23,7 +24,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
     from ..sweep.cases import Case
-    from ..sweep.engine import SweepReport
+    from ..sweep.engine import Runner, SweepPlan, SweepReport
 
 WHERE = "sweep()"
 
@@ -112,7 +113,6 @@ def sweep(scenario: str | Path, grid: Mapping[str, Sequence[Value]] | None = Non
     case (every problem listed, nothing run). Failed cases are rows with their status and error, not exceptions.
     """
     from ..resolver import BuildingResolver
-    from ..sweep.engine import DaskRunner, LocalRunner, run_sweep
     from ..sweep.plan import make_plan
 
     problems = []
@@ -142,8 +142,8 @@ def sweep(scenario: str | Path, grid: Mapping[str, Sequence[Value]] | None = Non
                      output_dir=None if output_dir is None else Path(output_dir),
                      results_path=None if results is None else Path(results), record=record,
                      resolve=BuildingResolver())
-    runner = DaskRunner(scheduler) if scheduler else LocalRunner(workers)
-    report = run_sweep(plan, runner, force=force, progress=progress, case_timeout_s=case_timeout)
+    report = run_plan(plan, workers=workers, scheduler=scheduler, force=force, progress=progress,
+                      case_timeout_s=case_timeout)
     units = {}
     if plan.cases:
         scenario_ = plan.cases[0].scenario
@@ -154,6 +154,25 @@ def sweep(scenario: str | Path, grid: Mapping[str, Sequence[Value]] | None = Non
             if variable is not None:
                 units[key] = variable.unit or ""
     return results_frame(report, plan.spec.outputs, units, plan.output_dir)
+
+
+def make_runner(workers: int | None = None, scheduler: str | None = None) -> Runner:
+    """The Dask cluster at ``scheduler``, else ``workers`` local processes (default: the cores)."""
+    from ..sweep.engine import DaskRunner, LocalRunner
+
+    return DaskRunner(scheduler) if scheduler else LocalRunner(workers)
+
+
+def run_plan(plan: SweepPlan, *, workers: int | None = None, scheduler: str | None = None, force: bool = False,
+             progress: bool = True, case_timeout_s: float | None = None,
+             checkpoint_every_ns: int | None = None) -> SweepReport:
+    """Run the cases of ``plan`` on ``make_runner(workers, scheduler)``: the one path of ``sweep()`` and of
+    ``spacecosim sweep`` (orchestrator/commands/sweep.py ``execute``) from a plan to its report
+    (``sweep.engine.run_sweep``: cached by case hash, results table written)."""
+    from ..sweep.engine import run_sweep
+
+    return run_sweep(plan, make_runner(workers, scheduler), force=force, progress=progress,
+                     case_timeout_s=case_timeout_s, checkpoint_every_ns=checkpoint_every_ns)
 
 
 def results_frame(report: SweepReport, outputs: Sequence[str], units: Mapping[str, str],

@@ -1,5 +1,10 @@
 """``spacecosim run`` and ``spacecosim validate``: run a scenario (or only check it).
 
+``run`` stands on the Python API (docs/api.md, "The CLI on the API"): it loads through ``sources.load_source``
+and runs through ``orchestrator.api.runs.execute``, the two functions ``orchestrator.run`` calls; what is its
+own is the command line: ``--set`` text, the output-path and checkpoint checks, the printed summary, the exit
+codes.
+
 ``validate`` imports neither fmpy nor numpy (nor the MCAP writer): the run's modules are imported by
 ``run_command`` only, so that ``spacecosim validate`` of built-in FMUs answers in a tenth of a second.
 """
@@ -160,15 +165,17 @@ def check_outputs(args: argparse.Namespace, default_log: bool = True) -> Scenari
 
 
 def run_command(args: argparse.Namespace) -> int:
+    """The scenario loaded and checked here (``check_outputs``, ``checkpoint_options``), run by the Python
+    API's ``execute`` (orchestrator/api/runs.py), what ``orchestrator.run`` runs through too."""
+    from ..api.runs import AUTO, execute
     from ..errors import LogWriteError, RunFailed, RunInterrupted
-    from ..execution import run_scenario
 
     scenario = check_outputs(args)
     every_ns, resume = checkpoint_options(args, scenario)
     try:
-        summary = run_scenario(scenario, args.output_dir, log_path=args.log, record=not args.no_record,
-                               progress=not args.quiet, checkpoint_every_ns=every_ns, resume=resume,
-                               overwrite=args.overwrite)
+        summary = execute(scenario, log=None if args.no_record else AUTO if args.log is None else args.log,
+                          output_dir=args.output_dir, progress=not args.quiet, overwrite=args.overwrite,
+                          checkpoint_every_ns=every_ns, resume=resume).summary
     except RunFailed as exc:
         written = write_summary_json(args.summary_json, exc.summary)
         if isinstance(exc.error, LogWriteError):

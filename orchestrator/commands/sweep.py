@@ -1,4 +1,10 @@
-"""``spacecosim sweep``: run many cases of a scenario in parallel, locally or on a Dask cluster."""
+"""``spacecosim sweep``: run many cases of a scenario in parallel, locally or on a Dask cluster.
+
+It stands on the Python API (docs/api.md, "The CLI on the API"): the cases are planned by
+``sweep.plan.make_plan`` and run by ``orchestrator.api.sweeps.run_plan``, the two functions
+``orchestrator.sweep`` calls; the command line's own are the CSV/grid/random options, the dry run, SIGTERM as
+Ctrl-C, the printed report and the exit codes.
+"""
 
 from __future__ import annotations
 
@@ -68,18 +74,20 @@ def _terminate_as_interrupt(signum, frame):  # noqa: ARG001 (signal handler sign
 
 
 def make_runner(args: argparse.Namespace) -> Runner:
-    from ..sweep.engine import DaskRunner, LocalRunner
+    from ..api.sweeps import make_runner
 
-    return DaskRunner(args.scheduler) if args.scheduler else LocalRunner(args.workers)
+    return make_runner(args.workers, args.scheduler)
 
 
 def execute(plan: SweepPlan, args: argparse.Namespace, checkpoint_every_ns: int | None = None) -> SweepReport:
-    """Run a plan with the engine options of ``args``; SIGTERM is handled like Ctrl-C."""
-    from ..sweep.engine import run_sweep
+    """Run a plan with the engine options of ``args`` through the Python API's ``run_plan``
+    (orchestrator/api/sweeps.py, what ``orchestrator.sweep`` runs through); SIGTERM is handled like Ctrl-C."""
+    from ..api.sweeps import run_plan
 
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
-    return run_sweep(plan, make_runner(args), force=args.force, progress=not args.quiet,
-                     case_timeout_s=args.case_timeout, checkpoint_every_ns=checkpoint_every_ns)
+    return run_plan(plan, workers=args.workers, scheduler=args.scheduler, force=args.force,
+                    progress=not args.quiet, case_timeout_s=args.case_timeout,
+                    checkpoint_every_ns=checkpoint_every_ns)
 
 
 def print_report(report: SweepReport, stream=None) -> None:

@@ -1,5 +1,5 @@
 """Recorded signals as columns on one time base, read in bulk: what ``orchestrator.api`` (``Log.arrays``,
-``Log.signals``) and ``replay plot`` (``reader.series``) read (docs/api.md, "Reading speed").
+``Log.signals``) and ``replay plot`` (``series``) read (docs/api.md, "Reading speed").
 
 **Rows** (``general_columns``, the reference: one message at a time through ``RunLog.messages``, as
 ``replay export``'s ``export.rows``): one row per distinct log time of the chosen signals' channels, in time
@@ -60,6 +60,7 @@ class Columns:
     sim_time_s: np.ndarray
     values: list[Any]
     filled: list[int]
+    messages: int  # the messages read (more than the rows when channels share times, or one wrote twice at one)
 
     def __len__(self) -> int:
         return len(self.log_time_ns)
@@ -80,8 +81,10 @@ def general_columns(log: RunLog, signals: Sequence[Signal]) -> Columns:
     last = [-1] * len(signals)  # the last row a column got a value at
     row = -1
     current: int | None = None
+    messages = 0
     for message in log.messages(topics=list(by_topic)):
         data = message.decode()
+        messages += 1
         if message.log_time != current:
             current = message.log_time
             row += 1
@@ -101,7 +104,7 @@ def general_columns(log: RunLog, signals: Sequence[Signal]) -> Columns:
     return Columns(np.frombuffer(log_times, dtype=np.int64).copy() if len(log_times) else np.empty(0, np.int64),
                    np.frombuffer(sim_times, dtype=np.float64).copy() if len(sim_times) else np.empty(0),
                    [np.frombuffer(c, dtype=np.float64).copy() if n and len(c) else np.empty(0) if n else c
-                    for c, n in zip(columns, numeric, strict=True)], filled)
+                    for c, n in zip(columns, numeric, strict=True)], filled, messages)
 
 
 def fixed_layout(channel: LogChannel) -> list[tuple[str, str, bool]] | None:
@@ -290,7 +293,7 @@ def _align(wanted: dict[int, _Wanted], count: int) -> Columns:
     """The rows of the channels' messages (module docstring: ``general_columns``' rows)."""
     import numpy as np
 
-    channels = []
+    channels, messages = [], 0
     for entry in wanted.values():
         times = _joined(entry.log_times, np.empty(0, np.int64))
         entry.log_times = []
@@ -309,6 +312,7 @@ def _align(wanted: dict[int, _Wanted], count: int) -> Columns:
             serials = serials[order] if len(serials) else serials
             columns = [c[order] if isinstance(c, np.ndarray) else [c[i] for i in order.tolist()] for c in columns]
         channels.append((entry, times, sims, serials, columns))
+        messages += len(times)
     if len(channels) == 1:
         row_times = channels[0][1]
         if len(row_times) > 1 and not (row_times[1:] != row_times[:-1]).all():
@@ -351,4 +355,30 @@ def _align(wanted: dict[int, _Wanted], count: int) -> Columns:
                 out[at] = column[last]
             values[index] = out
             filled[index] = len(at)
-    return Columns(np.asarray(row_times, dtype=np.int64), np.asarray(row_sims, dtype=np.float64), values, filled)
+    return Columns(np.asarray(row_times, dtype=np.int64), np.asarray(row_sims, dtype=np.float64), values, filled,
+                   messages)
+
+
+def series(log: RunLog, signals: Sequence[Signal]) -> dict[str, tuple[list[float], list[float]]]:
+    """``reader.series`` (per signal key: simulated times [s] from log time, and values; String signals
+    refused), read in bulk one FMU at a time where that gives the same (no FMU wrote twice at one time), else
+    by ``reader.series``."""
+    from .reader import NS_PER_S
+    from .reader import series as message_series
+
+    if any(signal.type == "string" for signal in signals):
+        return message_series(log, signals)  # which refuses them, as before
+    by_fmu: dict[str, list[Signal]] = {}
+    for signal in signals:
+        by_fmu.setdefault(signal.fmu, []).append(signal)
+    out: dict[str, tuple[list[float], list[float]]] = {}
+    epoch = log.run.epoch_ns
+    for group in by_fmu.values():
+        columns = read_columns(log, group)
+        if columns.messages != len(columns):
+            out.update(message_series(log, group))
+            continue
+        times = [(t - epoch) / NS_PER_S for t in columns.log_time_ns.tolist()]  # Python's exact int division
+        for signal, values in zip(group, columns.values, strict=True):
+            out[signal.key] = (list(times), values.tolist())
+    return {signal.key: out[signal.key] for signal in signals}

@@ -12,7 +12,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..errors import SpacecosimError
-from .reader import NS_PER_S, RunLog, Signal, series
+from .columns import series
+from .reader import NS_PER_S, RunLog, Signal
 
 TIME_SCALES = ((2 * 3600.0, 1.0, "s"), (5 * 86_400.0, 3600.0, "h"), (math.inf, 86_400.0, "days"))
 PANEL_HEIGHT_IN = 2.2

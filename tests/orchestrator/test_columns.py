@@ -1,7 +1,8 @@
 """Reading recorded signals in bulk (orchestrator/replay/columns.py) gives what reading them message by message
 gives: the same rows, times, values, gaps and counts (hypothesis, over logs the project's recorder writes:
 every FMI type, strings, gaps, several FMUs at shared and unshared times, written out of order and twice at one
-time, small chunks, each compression), on the demo's log, and on messages of the wrong length."""
+time, small chunks, each compression), on the demo's log, and on messages of the wrong length; ``replay
+plot``'s series likewise."""
 
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ from orchestrator.logformat import RunRecord
 from orchestrator.recorder import McapRecorder, Tap
 from orchestrator.replay import columns
 from orchestrator.replay.columns import general_columns, read_columns
-from orchestrator.replay.reader import open_log, select_signals
+from orchestrator.replay.reader import open_log, select_signals, series
 from orchestrator.scenario import Variable
 from orchestrator.slaves.base import FMI2_C_TYPES, FMI3_C_TYPES, KIND_OF, Port
 
@@ -106,6 +107,13 @@ def test_bulk_reading_equals_reading_message_by_message(log, data):
             general = general_columns(run_log, signals)
             assert_same(columns._bulk_columns(run_log, signals), general)  # no fallback: the bulk path ran
             assert_same(read_columns(run_log, signals), general)
+            numbers = [s for s in signals if s.type != "string"]
+            if numbers:  # replay plot's series, in bulk and message by message
+                ours, theirs = columns.series(run_log, numbers), series(run_log, numbers)
+                assert list(ours) == list(theirs)
+                for key, (times, values) in theirs.items():
+                    assert ours[key][0] == times and all(type(v) is float for v in ours[key][1])
+                    np.testing.assert_array_equal(np.array(ours[key][1]), np.array(values))
 
 
 def test_the_demo_log_reads_the_same_in_bulk(tmp_path):
