@@ -328,9 +328,9 @@ def _align(wanted: dict[int, _Wanted], count: int) -> Columns:
         change = times[1:] != times[:-1]
         if len(times) == rows and change.all():  # one message at every row (sorted times, within the rows)
             where, first, last = None, slice(None), slice(None)
-        else:
-            first = np.concatenate(([True], change))
-            last = np.concatenate((change, [True]))
+        else:  # the first and the last message of each time (none for a channel without messages)
+            first = np.concatenate(([True], change))[:len(times)]
+            last = np.concatenate((change, [True]))[:len(times)]
             where = np.searchsorted(row_times, times)
         if len(channels) == 1:
             row_sims = sims[first] if where is not None else sims

@@ -71,6 +71,43 @@ def test_run_matches_the_cli_and_the_closed_form(oscillator, tmp_path):
     assert str(result).splitlines()[0] == f"{result.name}: completed — {result.message}"
 
 
+def test_the_cli_runs_through_the_api(oscillator, tmp_path, monkeypatch, capsys):
+    """``spacecosim run`` goes through ``api.runs.execute`` (as ``run()`` does) and ``spacecosim sweep`` through
+    ``api.sweeps.run_plan`` (as ``sweep()`` does): one path from a scenario and options to a finished run."""
+    import orchestrator.api.runs as runs
+    import orchestrator.api.sweeps as sweeps
+    from orchestrator.cli import main
+
+    calls = []
+    real_execute = runs.execute
+
+    def execute(scenario, **options):
+        calls.append(("execute", scenario.simulation.name, options))
+        return real_execute(scenario, **options)
+
+    class Planned(Exception):
+        pass
+
+    def run_plan(plan, **options):
+        calls.append(("run_plan", len(plan.cases), options))
+        raise Planned
+
+    monkeypatch.setattr(runs, "execute", execute)
+    monkeypatch.setattr(sweeps, "run_plan", run_plan)
+    scenario = oscillator(stop=0.05, step=0.01)
+    assert main(["run", str(scenario), "--log", str(tmp_path / "cli.mcap")]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == f"  log: {tmp_path / 'cli.mcap'}"
+    assert run(scenario, log=None, progress=False).ok
+    with pytest.raises(Planned):
+        main(["sweep", str(scenario), "--grid", "a.x0=1,2", "--workers", "1", "-o", str(tmp_path / "sweep"), "-q"])
+    with pytest.raises(Planned):
+        sweep(scenario, grid={"a.x0": [1.0, 2.0]}, workers=1, output_dir=tmp_path / "api-sweep", progress=False)
+    assert [c[0] for c in calls] == ["execute", "execute", "run_plan", "run_plan"]
+    assert calls[0][2]["log"] == tmp_path / "cli.mcap" and calls[0][2]["progress"] is True
+    assert calls[1][2] == {"log": None, "output_dir": None, "progress": False}
+    assert calls[2][1] == calls[3][1] == 2 and calls[2][2]["workers"] == calls[3][2]["workers"] == 1
+
+
 def test_signals_match_replay_export(oscillator, linear_fmu, tmp_path):
     """Times, UTC and values of ``signals()`` are those ``replay export`` writes; units those of the FMU's
     model description (read by fmpy, independently of the log)."""

@@ -95,12 +95,24 @@ def write_log(path: Path, fmus, writes, chunk_size: int, compression: str) -> No
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(log=logs(), data=st.data())
-def test_bulk_reading_equals_reading_message_by_message(log, data):
+@given(log=logs(), cut=st.one_of(st.none(), st.floats(0.2, 1.0)), data=st.data())
+def test_bulk_reading_equals_reading_message_by_message(log, cut, data):
+    """``cut``: the log cut short at that fraction of its bytes (a killed run's log: read up to its last
+    complete chunk)."""
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "generated.mcap"
         write_log(path, *log)
-        with open_log(path) as run_log:
+        if cut is not None:
+            content = path.read_bytes()
+            path.write_bytes(content[:int(len(content) * cut)])
+        try:
+            opened = open_log(path)
+        except LogFormatError:  # cut before its run metadata
+            assert cut is not None
+            return
+        with opened as run_log:
+            if not run_log.signals():
+                return
             keys = [s.key for s in run_log.signals()]
             chosen = data.draw(st.permutations(keys))[:data.draw(st.integers(1, len(keys)))]
             signals = select_signals(run_log, chosen)
@@ -131,8 +143,9 @@ def test_the_demo_log_reads_the_same_in_bulk(tmp_path):
             assert_same(columns._bulk_columns(log, mine), general_columns(log, mine))
 
 
-def _foreign_length_log(path: Path, payloads: list[bytes]) -> None:
-    """A log of one channel ``float64 sim_time_s, float64 y`` whose messages are ``payloads``."""
+def _foreign_length_log(path: Path, payloads: list[bytes], silent: str | None = None) -> None:
+    """A log of one channel ``float64 sim_time_s, float64 y`` whose messages are ``payloads`` (and one more of
+    the same kind, ``silent``, without messages)."""
     from mcap.writer import Writer
 
     with open(path, "wb") as stream:
@@ -142,6 +155,9 @@ def _foreign_length_log(path: Path, payloads: list[bytes]) -> None:
         table = [{"field": "y", "variable": "y", "type": "Real", "causality": "output", "unit": "m",
                   "description": "y [m]"}]
         channel = writer.register_channel("/a", "ros1", schema, {"signals": json.dumps(table)})
+        if silent:
+            other = writer.register_schema(f"spacecosim/{silent}", "ros1msg", b"float64 sim_time_s\nfloat64 y\n")
+            writer.register_channel(f"/{silent}", "ros1", other, {"signals": json.dumps(table)})
         for k, payload in enumerate(payloads):
             writer.add_message(channel, log_time=EPOCH_NS + k * 1_000_000, data=payload, publish_time=EPOCH_NS)
         writer.add_metadata(RUN.record_name, RUN.to_metadata())
@@ -178,3 +194,14 @@ def test_a_channel_with_strings_and_its_numbers_read_alike(tmp_path):
         assert_same(bulk, general_columns(log, log.signals()))
         text = [s.key for s in log.signals()].index("f0.v1")
         assert bulk.values[text] == ["ab", None, ""] and bulk.filled == [2, 2, 2, 2]
+
+
+def test_a_channel_without_messages_is_all_gaps(tmp_path):
+    path = tmp_path / "silent.mcap"
+    _foreign_length_log(path, [struct.pack("<dd", 0.0, 1.0), struct.pack("<dd", 0.001, 2.0)], silent="b")
+    with open_log(path) as log:
+        for chosen in (["a.y", "b.y"], ["b.y", "a.y"], ["b.y"]):
+            signals = select_signals(log, chosen)
+            bulk = columns._bulk_columns(log, signals)
+            assert_same(bulk, general_columns(log, signals))
+            assert bulk.filled[chosen.index("b.y")] == 0
