@@ -138,19 +138,59 @@ class _Fallback(Exception):
     """Something the bulk reading does not cover: read message by message instead."""
 
 
+class _Growing:
+    """A column filled chunk by chunk into one array of the size the log's statistics give its channel (grown
+    if more come): no per-chunk pieces to join, so the memory is the column's. Strings: a list."""
+
+    def __init__(self, kind: str | None, capacity: int):
+        import numpy as np
+
+        self.data: Any = [] if kind is None else np.empty(capacity, dtype=kind)
+        self.size = 0
+
+    def extend(self, values: Any) -> None:
+        if isinstance(self.data, list):
+            self.data.extend(values)
+            return
+        end = self.size + len(values)
+        if end > len(self.data):
+            import numpy as np
+
+            grown = np.empty(max(end, 2 * len(self.data)), dtype=self.data.dtype)
+            grown[:self.size] = self.data[:self.size]
+            self.data = grown
+        self.data[self.size:end] = values  # a cast as ``astype`` casts (uint64 log time -> int64, … -> float64)
+        self.size = end
+
+    def take(self) -> Any:
+        """The column (a copy only when the statistics promised more than came), and let go of it."""
+        data, self.data = self.data, []
+        if isinstance(data, list) or len(data) == self.size:
+            return data
+        return data[:self.size].copy()
+
+
 @dataclass
 class _Wanted:
     """One chosen channel: its signals (index into the columns, field), its layout (None: decoded one by one)
-    and the pieces of its columns, one per chunk."""
+    and its columns as they are read: log times, simulated times, serials (the order of the messages among
+    channels: chunk rank, offset in the chunk), one per signal."""
 
     channel: LogChannel
     signals: list[tuple[int, Signal, str]]
     layout: list[tuple[str, str, bool]] | None
     dtype: Any = None
-    log_times: list[Any] = None  # type: ignore[assignment]
-    serials: list[Any] = None  # type: ignore[assignment]
-    sim_times: list[Any] = None  # type: ignore[assignment]
-    pieces: list[list[Any]] = None  # type: ignore[assignment]
+    log_times: _Growing = None  # type: ignore[assignment]
+    sim_times: _Growing = None  # type: ignore[assignment]
+    serials: _Growing = None  # type: ignore[assignment]
+    columns: list[_Growing] = None  # type: ignore[assignment]
+
+    def start(self, many: bool) -> None:
+        capacity = self.channel.message_count
+        self.log_times, self.sim_times = _Growing("<i8", capacity), _Growing("<f8", capacity)
+        self.serials = _Growing("<i8", capacity if many else 0)
+        self.columns = [_Growing(None if signal.type == "string" else "<f8", capacity)
+                        for _, signal, _ in self.signals]
 
 
 def read_columns(log: RunLog, signals: Sequence[Signal]) -> Columns:
@@ -175,7 +215,7 @@ def _wanted(log: RunLog, signals: Sequence[Signal]) -> dict[int, _Wanted]:
             if channel is None:
                 raise _Fallback
             layout = fixed_layout(channel)
-            entry = _Wanted(channel, [], layout, log_times=[], serials=[], sim_times=[], pieces=[])
+            entry = _Wanted(channel, [], layout)
             if layout is not None:
                 entry.dtype = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
                                         ("log_time", "<u8"), ("publish_time", "<u8"),
@@ -200,6 +240,8 @@ def _bulk_columns(log: RunLog, signals: Sequence[Signal]) -> Columns:
     if chunks is None:
         raise _Fallback
     many = len(wanted) > 1  # several channels: a row's sim_time_s is its first message's (by serial)
+    for entry in wanted.values():
+        entry.start(many)
     for rank, data in enumerate(chunks):
         offsets: dict[int, list[int]] = {channel_id: [] for channel_id in wanted}
         _walk(data, offsets)
@@ -239,16 +281,14 @@ def _take(entry: _Wanted, data: bytes, offsets: np.ndarray, rank: int, many: boo
     if (lengths != entry.dtype.itemsize - 9).any():  # the walk found each record inside the chunk
         raise _Fallback
     records = buffer[offsets[:, None] + np.arange(entry.dtype.itemsize)].view(entry.dtype).ravel()
-    entry.log_times.append(records["log_time"].astype(np.int64))
-    entry.sim_times.append(records[f"f_{TIME_FIELD}"].astype(np.float64))
+    entry.log_times.extend(records["log_time"])
+    entry.sim_times.extend(records[f"f_{TIME_FIELD}"])
     if many:
-        entry.serials.append(offsets + (rank << 32))
+        entry.serials.extend(offsets + (rank << 32))
     bools = {name for name, _, is_bool in entry.layout if is_bool}
-    piece = []
-    for _, _, name in entry.signals:
-        column = records[f"f_{name}"]
-        piece.append((column != 0).astype(np.float64) if name in bools else column.astype(np.float64))
-    entry.pieces.append(piece)
+    for (_, _, name), column in zip(entry.signals, entry.columns, strict=True):
+        values = records[f"f_{name}"]
+        column.extend(values != 0 if name in bools else values)  # genpy: bool(uint8)
 
 
 def _take_decoded(entry: _Wanted, data: bytes, offsets: np.ndarray, rank: int, many: bool) -> None:
@@ -272,21 +312,12 @@ def _take_decoded(entry: _Wanted, data: bytes, offsets: np.ndarray, rank: int, m
         for values, (_, signal, _), is_number in zip(piece, entry.signals, numeric, strict=True):
             value = decoded[signal.name]
             values.append((math.nan if value is None else float(value)) if is_number else value)
-    entry.log_times.append(np.array(log_times, dtype=np.int64))
-    entry.sim_times.append(np.array(sim_times, dtype=np.float64))
+    entry.log_times.extend(np.array(log_times, dtype=np.int64))
+    entry.sim_times.extend(np.array(sim_times, dtype=np.float64))
     if many:
-        entry.serials.append(offsets + (rank << 32))
-    entry.pieces.append([np.array(v, dtype=np.float64) if n else v for v, n in zip(piece, numeric, strict=True)])
-
-
-def _joined(pieces: list[Any], empty) -> Any:
-    import numpy as np
-
-    if not pieces:
-        return empty
-    if isinstance(pieces[0], list):
-        return [value for piece in pieces for value in piece]
-    return np.concatenate(pieces) if len(pieces) > 1 else pieces[0]
+        entry.serials.extend(offsets + (rank << 32))
+    for column, values, is_number in zip(entry.columns, piece, numeric, strict=True):
+        column.extend(np.array(values, dtype=np.float64) if is_number else values)
 
 
 def _align(wanted: dict[int, _Wanted], count: int) -> Columns:
@@ -295,17 +326,8 @@ def _align(wanted: dict[int, _Wanted], count: int) -> Columns:
 
     channels, messages = [], 0
     for entry in wanted.values():
-        times = _joined(entry.log_times, np.empty(0, np.int64))
-        entry.log_times = []
-        sims = _joined(entry.sim_times, np.empty(0))
-        entry.sim_times = []
-        serials = _joined(entry.serials, np.empty(0, np.int64))
-        entry.serials = []
-        columns = []
-        for k, (_, signal, _) in enumerate(entry.signals):
-            empty = [] if signal.type == "string" else np.empty(0)
-            columns.append(_joined([piece[k] for piece in entry.pieces], empty))
-        entry.pieces = []
+        times, sims, serials = entry.log_times.take(), entry.sim_times.take(), entry.serials.take()
+        columns = [column.take() for column in entry.columns]
         if len(times) > 1 and (times[1:] < times[:-1]).any():  # chunks overlapping in time: sort, stably
             order = np.argsort(times, kind="stable")
             times, sims = times[order], sims[order]
