@@ -270,7 +270,7 @@ def _walk(data: bytes, offsets: dict[int, list[int]]) -> None:
 
 
 def _take(entry: _Wanted, data: bytes, offsets: np.ndarray, rank: int, many: bool) -> None:
-    """Copy the chosen fields of the messages at ``offsets`` of one chunk into ``entry``'s pieces."""
+    """Copy the chosen fields of the messages at ``offsets`` of one chunk onto ``entry``'s columns."""
     import numpy as np
 
     if entry.layout is None:
