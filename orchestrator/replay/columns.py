@@ -48,6 +48,7 @@ _LINE = re.compile(r"([A-Za-z][A-Za-z0-9_]*)\s+([A-Za-z][A-Za-z0-9_]*)")
 _MESSAGE = 0x05  # mcap.opcode.Opcode.MESSAGE
 _HEAD = struct.Struct("<BQH")  # record opcode, length; a message's channel id
 _PREFIX = 9 + 2 + 4 + 8 + 8  # record header, channel id, sequence, log time, publish time: then the data
+_MOST_RESERVED = 1 << 24  # values reserved for a column at most (a count of a damaged log's summary: grown past)
 
 
 @dataclass
@@ -186,7 +187,7 @@ class _Wanted:
     columns: list[_Growing] = None  # type: ignore[assignment]
 
     def start(self, many: bool) -> None:
-        capacity = self.channel.message_count
+        capacity = min(self.channel.message_count, _MOST_RESERVED)
         self.log_times, self.sim_times = _Growing("<i8", capacity), _Growing("<f8", capacity)
         self.serials = _Growing("<i8", capacity if many else 0)
         self.columns = [_Growing(None if signal.type == "string" else "<f8", capacity)
