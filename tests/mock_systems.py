@@ -77,8 +77,8 @@ def write_ring_log(path: Path, *, step_s: float, steps: int) -> float:
     (tests/orchestrator/test_api.py checks it against a run), the ring's Jacobi scheme computed as the mock
     slaves compute it. Returns x_a at the end (the run's output ``a.y``: ``jacobi_closed_form``)."""
     from orchestrator.logformat import RunRecord, format_epoch
+    from orchestrator.model import Variable
     from orchestrator.recorder import McapRecorder, Tap
-    from orchestrator.scenario import Variable
     from orchestrator.slaves.base import Port
 
     reals = [Variable(v, k, "Real", causality, "continuous", "", f"{v} (mock)", None)

@@ -224,7 +224,7 @@ class Run:
     def __str__(self) -> str:
         import io
 
-        from ..commands.run import print_summary
+        from ..summarytext import print_summary
 
         text = io.StringIO()
         print_summary(self.summary, self.scenario, text)

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..paths import REPO_ROOT
-from .run import print_summary
+from ..summarytext import print_summary
 
 DEMO_SCENARIO = REPO_ROOT / "scenarios" / "rlv_release_entry.toml"
 

@@ -1,5 +1,6 @@
 """Recorded signals as columns on one time base, read in bulk: what ``orchestrator.api`` (``Log.arrays``,
-``Log.signals``) and ``replay plot`` (``series``) read (docs/api.md, "Reading speed").
+``Log.signals``) and ``replay plot`` (``series``) read (docs/api.md, "Signals as a DataFrame": reading speed
+and memory).
 
 **Rows** (``general_columns``, the reference: one message at a time through ``RunLog.messages``, as
 ``replay export``'s ``export.rows``): one row per distinct log time of the chosen signals' channels, in time

@@ -20,11 +20,11 @@ from hypothesis import strategies as st
 
 from orchestrator.errors import LogFormatError
 from orchestrator.logformat import RunRecord
+from orchestrator.model import Variable
 from orchestrator.recorder import McapRecorder, Tap
 from orchestrator.replay import columns
 from orchestrator.replay.columns import general_columns, read_columns
 from orchestrator.replay.reader import open_log, select_signals, series
-from orchestrator.scenario import Variable
 from orchestrator.slaves.base import FMI2_C_TYPES, FMI3_C_TYPES, KIND_OF, Port
 
 EPOCH_NS = 1_267_401_600 * 10**9

@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 from orchestrator.cli import main
-from orchestrator.commands.run import real_time
+from orchestrator.summarytext import real_time
 
 EXPECTED = ("expected a scenario file (.toml), an SSP package (.ssp), a folder holding SystemStructure.ssd, or a "
             "system structure (.ssd)")
