@@ -14,6 +14,7 @@ import contextlib
 import io
 import json
 import math
+import os
 from pathlib import Path
 
 import pytest
@@ -294,7 +295,11 @@ def test_provenance_differences_are_informational(runs, tmp_path):
     assert code == 0 and f"kernel {kernel}, {there[numpy_blas]} {plural} (pthreads)" in out
     assert f"OPENBLAS_CORETYPE={kernel}" in out
     code, out, _ = _cli("replay", "info", log, "--json")
-    assert json.loads(out)["provenance"]["environment"] == other
+    from orchestrator.provenance import PROVENANCE_ENVIRONMENT
+
+    inherited = {**os.environ, **other}  # the run's environment: this process's, with ``other`` on top
+    assert json.loads(out)["provenance"]["environment"] == {k: inherited[k] for k in PROVENANCE_ENVIRONMENT
+                                                            if k in inherited}
     code, out, _ = _cli("replay", "diff", runs("ref"), log)
     assert "provenance that differs (informational)" in out and "EQUAL" in out
 
