@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import Any, TypedDict
 
 from .scenario import MAX_SCHEDULE, Connection
 from .slaves import Port, Slave
@@ -101,11 +102,22 @@ def link_slaves(slaves: Mapping[str, Slave], connections: Sequence[Connection],
     return links
 
 
+class AlgorithmState(TypedDict):
+    """What an algorithm holds between steps (a checkpoint's ``ports``): its value arrays, outputs then inputs of
+    each slave in its order, as plain lists."""
+
+    ports: list[list[Any]]
+
+
 class Algorithm:
-    """Base of the fixed-step algorithms: ``initialize`` once, then ``step(k, t_s)`` per macro step."""
+    """Base of the fixed-step algorithms: ``initialize`` once, then ``step(k, t_s)`` per macro step.
+
+    Like every role (manipulators, observers, the step controller) it exports and imports its own state
+    (libcosim's ``export_current_state``/``import_state``): ``export_state``, ``import_state``."""
 
     def __init__(self, links: Mapping[str, SlaveLinks], order: Sequence[str], step_ns: int):
         self.links = [links[name] for name in order]
+        self.ports = [port for link in self.links for port in (*link.outputs, *link.inputs)]
         for link in self.links:
             link.step_s = link.multiple * step_ns / 1e9
         # The slaves due at step k depend on k mod lcm(step multiples): precompute them, in order.
@@ -118,6 +130,15 @@ class Algorithm:
             link.publish_outputs()
         for link in self.links:
             link.pull_inputs()
+
+    def export_state(self) -> AlgorithmState:
+        """The values of every port the algorithm transfers (the slaves' own states are theirs)."""
+        return {"ports": [port.values[:] for port in self.ports]}
+
+    def import_state(self, state: AlgorithmState) -> None:
+        """Put the port values of ``export_state`` back (the same scenario: the same ports)."""
+        for port, values in zip(self.ports, state["ports"], strict=True):
+            port.values[:] = values
 
     def step(self, k: int, t_s: float) -> bool:  # pragma: no cover - abstract
         """Advance macro step k from t_k = ``t_s``; False when a slave ended the run by itself."""

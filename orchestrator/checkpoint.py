@@ -39,6 +39,9 @@ FORMAT = 1
 MAGIC = b"\x89MCAP0\r\n"
 _RECORD = struct.Struct("<BQ")  # an MCAP record's opcode and length
 _ATTACHMENT, _DATA_END, _FOOTER = 0x09, 0x0F, 0x02
+# the fields of a Checkpoint that hold roles' exported states (AlgorithmState, StepperState, ScheduledState,
+# TriggeredState, NonFiniteState)
+ROLE_FIELDS = ("ports", "pending_events", "step_ns", "steps_rejected", "warned", "waiting_triggers")
 
 
 @dataclass
@@ -49,15 +52,21 @@ class Checkpoint:
     k: int
     t_ns: int
     slaves: dict[str, bytes]  # serialized FMU states, by instance name
+    # The roles' own states (each role's ``export_state``, under its names: ROLE_FIELDS)
     ports: list[list[Any]]  # the algorithm's value arrays (outputs, inputs of each link, in order)
-    pending_events: int  # how many scheduled events were still to come
+    pending_events: int = 0  # how many scheduled events were still to come
     step_ns: int | None = None  # the adaptive stepper's next step
     steps_rejected: int = 0
     warned: list[list[str]] = field(default_factory=list)  # [fmu, variable] already warned non-finite
-    warnings: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # the run's own: its summary's warnings so far
     waiting_triggers: list[int] = field(default_factory=list)  # indices of the 'when' events not applied yet
     format: int = FORMAT
     source: Path | None = field(default=None, compare=False)  # the log it was read from (not stored)
+
+    def role_states(self) -> dict[str, Any]:
+        """The fields the roles exported (algorithm, step controller, manipulators, observers), by name: what
+        each role's ``import_state`` picks its own from."""
+        return {name: getattr(self, name) for name in ROLE_FIELDS}
 
     def to_bytes(self) -> bytes:
         data = asdict(self)

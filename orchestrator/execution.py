@@ -267,17 +267,17 @@ class Execution:
             if recorder is None:
                 raise CheckpointError("checkpoints are written into the run's log: --checkpoint-every needs one")
             self.observers.append(CheckpointWriter(recorder, self.capture, sim.start_ns, self.checkpoint_every_ns))
-        if self.resume is not None:
-            try:
-                self.restore(self.resume)
-            except (FmuError, LookupError, TypeError, ValueError) as error:  # e.g. a state the FMU cannot read
-                raise CheckpointError(f"the FMUs cannot take the checkpoint's state back: {error}") from error
         log = (lambda t_ns, text: recorder.log(t_ns, text, name="events")) if recorder is not None else None
         if scenario.events:
             self.manipulators.append(ScheduledEvents(scenario.events, self.slaves, log))
         if scenario.triggered:
             flags = [held_output(links, event.when) for event in scenario.triggered]
             self.manipulators.append(TriggeredEvents(scenario.triggered, flags, self.slaves, log))
+        if self.resume is not None:  # every role exists: each takes its own state back
+            try:
+                self.restore(self.resume)
+            except (FmuError, LookupError, TypeError, ValueError) as error:  # e.g. a state the FMU cannot read
+                raise CheckpointError(f"the FMUs cannot take the checkpoint's state back: {error}") from error
         for observer in self.observers:
             observer.simulation_initialized(self.k, self.t_ns)
         self.summary.setup_time_s = time.perf_counter() - self.wall_start
@@ -305,14 +305,18 @@ class Execution:
         if unable:
             raise CheckpointError(f"checkpoints need slaves that can serialize their state: {', '.join(unable)}")
 
-    def _ports(self) -> list:
-        return [port for link in self.algorithm.links for port in (*link.outputs, *link.inputs)]
+    def _roles(self) -> list:
+        """Every role that keeps state of its own between steps: the algorithm, the step controller, the
+        manipulators and the observers (each exports and imports it: ``export_state``/``import_state``)."""
+        return [role for role in (self.algorithm, self.stepper, *self.manipulators, *self.observers)
+                if role is not None]
 
     def _role(self, kind: type):
         return next((role for role in (*self.manipulators, *self.observers) if isinstance(role, kind)), None)
 
     def capture(self, k: int, t_ns: int) -> Checkpoint:
-        """The whole state of the run now (after step ``k``, at ``t_ns``)."""
+        """The whole state of the run now (after step ``k``, at ``t_ns``): every slave's serialized state, what
+        every role exports, and the run's warnings so far."""
         states = {}
         for name, slave in self.slaves.items():
             state = slave.save_state()
@@ -320,39 +324,28 @@ class Execution:
                 states[name] = slave.serialize_state(state)
             finally:
                 slave.release_state(state)
-        events, nonfinite = self._role(ScheduledEvents), self._role(NonFiniteCheck)
-        triggered = self._role(TriggeredEvents)
-        return Checkpoint(scenario_digest(self.scenario), k, t_ns, states, [p.values[:] for p in self._ports()],
-                          len(events.pending) if events else 0,
-                          self.stepper.h_ns if self.stepper else None, self.stepper.rejected if self.stepper else 0,
-                          sorted(list(pair) for pair in nonfinite.warned) if nonfinite else [],
-                          list(self.summary.warnings),
-                          [i for i, _, _ in triggered.waiting] if triggered else [])
+        roles: dict[str, object] = {}
+        for role in self._roles():
+            roles.update(role.export_state())
+        return Checkpoint(scenario_digest(self.scenario), k, t_ns, states, warnings=list(self.summary.warnings),
+                          **roles)
 
     def restore(self, checkpoint: Checkpoint) -> None:
-        """Put the run where ``checkpoint`` was taken (the slaves are initialized, the algorithm linked)."""
+        """Put the run where ``checkpoint`` was taken (the slaves are initialized, every role created), each
+        role importing its own state; then tell the observers (``state_restored``)."""
         if checkpoint.scenario_digest != scenario_digest(self.scenario):
             raise CheckpointError("the checkpoint is of another scenario (its file, overrides or FMUs differ)")
         for name, slave in self.slaves.items():
             state = slave.deserialize_state(checkpoint.slaves[name])
             slave.restore_state(state)
             slave.release_state(state)
-        for port, values in zip(self._ports(), checkpoint.ports, strict=True):
-            port.values[:] = values
+        roles = checkpoint.role_states()
+        for role in self._roles():
+            role.import_state(roles)
         self.k, self.t_ns = checkpoint.k, checkpoint.t_ns
-        events, nonfinite = self._role(ScheduledEvents), self._role(NonFiniteCheck)
-        if events is not None:
-            events.pending = events.pending[len(events.pending) - checkpoint.pending_events:]
-            events.next_ns = events.pending[0].at_ns if events.pending else None
-        if self.stepper is not None:
-            self.stepper.h_ns, self.stepper.rejected = checkpoint.step_ns, checkpoint.steps_rejected
-        if nonfinite is not None:
-            nonfinite.warned = {tuple(pair) for pair in checkpoint.warned}
-        triggered = self._role(TriggeredEvents)
-        if triggered is not None:
-            waiting = set(checkpoint.waiting_triggers)
-            triggered.waiting = [entry for entry in triggered.waiting if entry[0] in waiting]
         self.summary.warnings = list(checkpoint.warnings)
+        for observer in self.observers:
+            observer.state_restored(self.k, self.t_ns)
         if self.recorder is not None:
             self.recorder.log(self.t_ns, f"resumed from a checkpoint at t = {self.t_ns / NS_PER_S:.10g} s "
                                          f"(step {self.k})")

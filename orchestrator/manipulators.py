@@ -1,12 +1,15 @@
 """Manipulators: what changes a run from outside the models (libcosim's ``manipulator.hpp``).
 
 The execution calls each manipulator before every macro step, ``step_starting(k, t_ns)``; between steps it
-may set inputs and tunable parameters of the slaves. The scenario's scheduled ``[[events]]`` are one.
+may set inputs and tunable parameters of the slaves. The scenario's scheduled ``[[events]]`` are one, its
+``when`` events another. Each exports and imports its own state (what a checkpoint keeps of it: libcosim's
+``export_current_state``/``import_state``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from typing import Any, TypedDict
 
 from .scenario import Event, TriggeredEvent, Value
 from .slaves import Slave
@@ -23,6 +26,25 @@ class Manipulator:
     def next_time_ns(self) -> int | None:
         """When this manipulator acts next [ns] (None: never): variable steps end there, never step over it."""
         return None
+
+    def export_state(self) -> Mapping[str, Any]:
+        """What a checkpoint keeps of this manipulator, as JSON values under names of its own (none here)."""
+        return {}
+
+    def import_state(self, state: Mapping[str, Any]) -> None:  # noqa: B027 (nothing to import by default)
+        """Take back what ``export_state`` gave (``state`` holds every role's names: it picks its own)."""
+
+
+class ScheduledState(TypedDict):
+    """How many of the scheduled events are still to come (a checkpoint's ``pending_events``)."""
+
+    pending_events: int
+
+
+class TriggeredState(TypedDict):
+    """The indices of the ``when`` events not applied yet (a checkpoint's ``waiting_triggers``)."""
+
+    waiting_triggers: list[int]
 
 
 class ScheduledEvents(Manipulator):
@@ -41,6 +63,14 @@ class ScheduledEvents(Manipulator):
 
     def next_time_ns(self) -> int | None:
         return self.next_ns
+
+    def export_state(self) -> ScheduledState:
+        return {"pending_events": len(self.pending)}
+
+    def import_state(self, state: ScheduledState) -> None:
+        """The events applied before the checkpoint are not applied again."""
+        self.pending = self.pending[len(self.pending) - state["pending_events"]:]
+        self.next_ns = self.pending[0].at_ns if self.pending else None
 
     def apply(self, event: Event, t_ns: int) -> None:
         _apply(event.changes, self.slaves)
@@ -65,6 +95,13 @@ class TriggeredEvents(Manipulator):
         self.waiting = [(i, event, flag) for i, (event, flag) in enumerate(zip(events, flags, strict=True))]
         self.slaves = slaves
         self.log = log
+
+    def export_state(self) -> TriggeredState:
+        return {"waiting_triggers": [i for i, _, _ in self.waiting]}
+
+    def import_state(self, state: TriggeredState) -> None:
+        waiting = set(state["waiting_triggers"])
+        self.waiting = [entry for entry in self.waiting if entry[0] in waiting]
 
     def armed(self) -> list[tuple[object, int]]:
         """The flags of the events not applied yet."""

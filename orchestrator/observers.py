@@ -1,22 +1,27 @@
 """Observers: what watches a run without changing it (libcosim's ``observer.hpp``).
 
-The execution calls every observer at three points::
+The execution calls every observer at these points::
 
-    simulation_initialized(k=0, t_ns)    once, after the algorithm has published the outputs at t0
+    state_restored(k, t_ns)              a resumed run: the run's state was put back to step k at t_ns
+    simulation_initialized(k, t_ns)      once, after the algorithm has published the outputs at t_k (k = 0,
+                                         or where a resumed run starts)
     step_complete(k, t_ns)               after each macro step (k steps done, at t_k)
     simulation_ended(outcome)            once, however the run ended (``RunOutcome``)
+
+An observer that keeps state a resumed run needs (the non-finite check: which outputs it has warned of) exports
+and imports it itself, ``export_state``/``import_state`` (libcosim's ``export_current_state``/``import_state``).
 
 ``step_complete`` may return a message: a request to end the run as *stopped* with that message (the
 ``stop_when`` condition does so). It is called at every step, so implementations keep it to a test and array
 reads: no lookups by name, no allocation. Observers of this module: the MCAP recording, the progress bar, the
-``stop_when`` condition and the run summary.
+``stop_when`` condition, the non-finite check, the checkpoint writer and the run summary.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, TypedDict
 
 from .algorithms import SlaveLinks
 from .checkpoint import MEDIA_TYPE, NAME_PREFIX
@@ -35,6 +40,17 @@ class Observer:
 
     def simulation_initialized(self, k: int, t_ns: int) -> None:
         """The slaves are initialized and their outputs at t0 = ``t_ns`` [ns] published."""
+
+    def state_restored(self, k: int, t_ns: int) -> None:
+        """The run's state was put back to where it was after step ``k``, at ``t_ns`` [ns] (a resumed run:
+        before ``simulation_initialized`` there)."""
+
+    def export_state(self) -> Mapping[str, Any]:
+        """What a checkpoint keeps of this observer, as JSON values under names of its own (none here)."""
+        return {}
+
+    def import_state(self, state: Mapping[str, Any]) -> None:  # noqa: B027 (nothing to import by default)
+        """Take back what ``export_state`` gave (``state`` holds every role's names: it picks its own)."""
 
     def step_complete(self, k: int, t_ns: int) -> str | None:
         """Macro step ``k`` has ended at ``t_ns`` [ns]; a message asks the execution to stop the run."""
@@ -96,6 +112,12 @@ class SummaryObserver(Observer):
             summary.outputs = _last_outputs(self.slaves)
 
 
+class NonFiniteState(TypedDict):
+    """The outputs already warned of, [fmu, variable] sorted (a checkpoint's ``warned``)."""
+
+    warned: list[list[str]]
+
+
 class NonFiniteCheck(Observer):
     """``on_nonfinite``: the first NaN or infinite value of each output is a warning (``warn``: an ``/events``
     line and a line of the summary's ``warnings``) or ends the run as failed (``stop``: ``NonFiniteOutput``).
@@ -118,6 +140,12 @@ class NonFiniteCheck(Observer):
 
     def simulation_initialized(self, k: int, t_ns: int) -> None:
         self.step_complete(k, t_ns)
+
+    def export_state(self) -> NonFiniteState:
+        return {"warned": sorted(list(pair) for pair in self.warned)}
+
+    def import_state(self, state: NonFiniteState) -> None:
+        self.warned = {tuple(pair) for pair in state["warned"]}
 
     def step_complete(self, k: int, t_ns: int, isfinite=math.isfinite, total=sum) -> None:  # (locals: faster)
         for values, name, port in self.checks:
@@ -145,8 +173,12 @@ class CheckpointWriter(Observer):
         self.start_ns, self.every_ns = start_ns, every_ns
         self.next_ns = start_ns + every_ns
 
-    def simulation_initialized(self, k: int, t_ns: int) -> None:  # also when a run resumes at t_ns
+    def simulation_initialized(self, k: int, t_ns: int) -> None:
         self.next_ns = self.start_ns + ((t_ns - self.start_ns) // self.every_ns + 1) * self.every_ns
+
+    def state_restored(self, k: int, t_ns: int) -> None:
+        """A resumed run: the next checkpoint is the next one after ``t_ns`` on the same grid."""
+        self.simulation_initialized(k, t_ns)
 
     def step_complete(self, k: int, t_ns: int) -> None:
         if t_ns >= self.next_ns:

@@ -54,6 +54,7 @@ only, and an accepted step's result is the same as stepping its halves on a fixe
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from typing import TypedDict
 
 from .algorithms import Algorithm, SlaveLinks
 from .scenario import StepControl
@@ -68,7 +69,7 @@ class Rollback:
 
     def __init__(self, slaves: Mapping[str, Slave], algorithm: Algorithm):
         self.slaves = list(slaves.values())
-        self.ports = [port for link in algorithm.links for port in (*link.outputs, *link.inputs)]
+        self.ports = algorithm.ports
         self.states: list[object | None] = [None] * len(self.slaves)
         self.values: list[list] = []
 
@@ -98,9 +99,21 @@ def coupling_signals(links: Mapping[str, SlaveLinks]) -> list[tuple[object, int]
     return list(seen.values())
 
 
+class StepperState(TypedDict):
+    """What the step controller carries from one accepted step to the next (a checkpoint's ``step_ns`` and
+    ``steps_rejected``): the next step's size [ns] and how many steps it has rejected."""
+
+    step_ns: int | None
+    steps_rejected: int
+
+
 class AdaptiveStepper:
     """Takes accepted steps of adaptive size (``control``) or of the fixed size ``step_ns`` (``control`` None),
-    from saved states; ``locate`` brackets the first time a flag is true to ``event_tolerance_ns``."""
+    from saved states; ``locate`` brackets the first time a flag is true to ``event_tolerance_ns``.
+
+    It stays a driver of its own beside the algorithm rather than an ``Algorithm`` (docs/orchestrator.md, "The
+    roles' state"): it wraps whichever algorithm the scenario names, deciding each step's size and going back
+    when it rejects one, while the algorithm decides the order of the FMUs within a step."""
 
     def __init__(self, algorithm: Algorithm, slaves: Mapping[str, Slave], links: Mapping[str, SlaveLinks],
                  step_ns: int, control: StepControl | None, log_rejected: Callable[[int, str], None] | None = None,
@@ -126,6 +139,14 @@ class AdaptiveStepper:
         # numbers). Step doubling goes back at every step: it saves at every step.
         self.save_every = save_every if self.bounded else 1
         self.since_save: list[tuple[int, int]] | None = None  # accepted steps (start, end) [ns] since the save
+
+    def export_state(self) -> StepperState:
+        return {"step_ns": self.h_ns, "steps_rejected": self.rejected}
+
+    def import_state(self, state: StepperState) -> None:
+        """The step size and the count of a checkpoint; the states saved for rollback are saved anew at the next
+        step (``advance``)."""
+        self.h_ns, self.rejected = state["step_ns"], state["steps_rejected"]
 
     def _step(self, t_ns: int, h_ns: int) -> bool:
         return self.algorithm.step_by(t_ns / 1e9, h_ns / 1e9)

@@ -61,7 +61,10 @@ def test_a_run_resumed_from_its_last_checkpoint_equals_the_uninterrupted_run(tmp
                            make_slave=lambda i: resumed_slaves[i.name], resume=checkpoint)
     assert resumed.outputs == whole.outputs and resumed.steps == whole.steps
     assert resumed.outputs["c.y"] == -2.0  # the event after the break was applied, the early one not again
-    times = [t for topic, t, _ in read_log_messages(tmp_path / "resumed.mcap") if topic == "/a"]
+    messages = read_log_messages(tmp_path / "resumed.mcap")
+    applied = [m["message"] for topic, _, m in messages if topic == "/events" and m["name"] == "events"]
+    assert applied == ["event: c.u = 7.0", "event: c.u = -2.0"]  # the events after the checkpoint, once each
+    times = [t for topic, t, _ in messages if topic == "/a"]
     epoch = the_scenario(resumed_slaves).simulation.epoch_ns
     assert times[0] - epoch == NS and times[-1] - epoch == 2 * NS  # the new log starts at the checkpoint
 
