@@ -115,10 +115,12 @@ class FmuProcessError(FmuError):
 class NonFiniteOutput(FmuError):
     """An FMU output became NaN or infinite and the scenario says ``on_nonfinite = "stop"``."""
 
-    def __init__(self, fmu: str, variable: str, value: float, time_s: float, log_tail: Sequence[str] = ()):
+    def __init__(self, fmu: str, variable: str, value: float, time_s: float, log_tail: Sequence[str] = (),
+                 call: str = "fmi2GetReal"):
+        """``call``: the get call that read the value (``fmi2GetReal``, ``fmi3GetFloat64``, ``fmi3GetFloat32``)."""
         self.variable = variable
         self.value = value
-        super().__init__(fmu, "fmi2GetReal", time_s, "non-finite output", log_tail)
+        super().__init__(fmu, call, time_s, "non-finite output", log_tail)
 
     def _headline(self) -> str:
         return (f"FMU '{self.fmu}' output {self.variable} = {self.value} at simulated time t = {self.time_s:g} s "

@@ -158,7 +158,9 @@ class NonFiniteCheck(Observer):
                 continue
             self.warned.add((fmu, variable))
             if self.mode == "stop":
-                raise NonFiniteOutput(fmu, variable, value, t_ns / NS_PER_S, list(self.slaves[fmu].log))
+                slave = self.slaves[fmu]
+                raise NonFiniteOutput(fmu, variable, value, t_ns / NS_PER_S, list(slave.log),
+                                      slave.port_call_name(port, False))
             self.warn(fmu, f"FMU '{fmu}' output {variable} = {value} at t = {t_ns / NS_PER_S:.10g} s "
                            "(first non-finite value of this output)", t_ns)
 

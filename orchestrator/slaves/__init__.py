@@ -1,11 +1,14 @@
 """Slaves: the simulator instances the master steps (libcosim's *slave*).
 
-``Slave`` (``base``) is the interface and its lifecycle contract; ``FmuSlave`` (``fmu``) hosts an FMI 2.0
-co-simulation FMU in this process through fmpy, ``Fmu3Slave`` (``fmu3``) an FMI 3.0 one (``fmu_slave_class``
-chooses by the model description's FMI version); ``IsolatedSlave`` (``isolated``) hosts either in a worker
-process of its own (``worker``, over the channel of ``transport``); ``MockSlave`` (``mock``) is a pure-Python
-model whose outputs are functions of its inputs and time, for testing algorithms and observers without building
-an FMU. ``make_slave`` hosts an FMU as ``orchestrator.hosting`` decides.
+``Slave`` (``base``) is the interface and its lifecycle contract; ``FmiSlave`` (``fmu``) hosts an FMI
+co-simulation FMU in this process through fmpy, whichever its version, driven by that version's table (``fmi``:
+call names, C types, status codes, shared with the channel to a worker); its classes ``FmuSlave`` (FMI 2.0,
+``fmu``) and ``Fmu3Slave`` (FMI 3.0, ``fmu3``) add what is code (``fmu_slave_class`` chooses by the model
+description's FMI version); ``IsolatedSlave`` (``isolated``) hosts either in a worker process of its own
+(``worker``, over the channel of ``transport``: ``channel`` is the master's end of it, ``supervision`` the
+worker process); ``MockSlave`` (``mock``) is a pure-Python model whose outputs are functions of its inputs and
+time, for testing algorithms and observers without building an FMU. ``make_slave`` hosts an FMU as
+``orchestrator.hosting`` decides.
 """
 
 from collections.abc import Callable
@@ -13,13 +16,13 @@ from collections.abc import Callable
 from ..hosting import Hosting, note_hosted, plan_hosting
 from ..scenario import FmuInstance, FmuModel, Simulation
 from .base import Port, Slave, port_values, ports_by_kind
-from .fmu import FmuSlave
+from .fmu import FmiSlave, FmuSlave
 from .fmu3 import Fmu3Slave
 from .isolated import IsolatedSlave
 from .mock import MockSlave, MockVariable
 
 
-def fmu_slave_class(model: FmuModel) -> type[FmuSlave] | type[Fmu3Slave]:
+def fmu_slave_class(model: FmuModel) -> type[FmiSlave]:
     """The in-process slave class of an FMU: ``Fmu3Slave`` for FMI 3.0, ``FmuSlave`` for FMI 2.0 (the
     constructors take the same arguments)."""
     return Fmu3Slave if model.is_fmi3 else FmuSlave
@@ -46,5 +49,5 @@ def make_slave(instance: FmuInstance, simulation: Simulation, should_stop: Calla
                          should_stop=should_stop)
 
 
-__all__ = ["Fmu3Slave", "FmuSlave", "IsolatedSlave", "MockSlave", "MockVariable", "Port", "Slave",
+__all__ = ["FmiSlave", "Fmu3Slave", "FmuSlave", "IsolatedSlave", "MockSlave", "MockVariable", "Port", "Slave",
            "fmu_slave_class", "in_process_slave", "make_slave", "port_values", "ports_by_kind"]

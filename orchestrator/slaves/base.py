@@ -17,13 +17,10 @@ from collections.abc import Callable, Mapping, Sequence
 from functools import partial
 
 from ..scenario import FmuModel, Value, Variable
+from .fmi import FMI2, FMI3, FmiVersion, fmi_version
 
-# The C type of one value, per FMI type of the get/set calls (``Variable.fmi_type``), by FMI version.
-FMI2_C_TYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int, "String": ctypes.c_char_p}
-FMI3_C_TYPES = {"Float64": ctypes.c_double, "Float32": ctypes.c_float, "Int8": ctypes.c_int8, "UInt8": ctypes.c_uint8,
-                "Int16": ctypes.c_int16, "UInt16": ctypes.c_uint16, "Int32": ctypes.c_int32,
-                "UInt32": ctypes.c_uint32, "Int64": ctypes.c_int64, "UInt64": ctypes.c_uint64,
-                "Boolean": ctypes.c_bool, "String": ctypes.c_char_p}
+# The C type of one value, per FMI type of the get/set calls (``Variable.fmi_type``), by FMI version (fmi.py)
+FMI2_C_TYPES, FMI3_C_TYPES = FMI2.c_types, FMI3.c_types
 KINDS = ("Real", "Integer", "Boolean", "String")
 KIND_OF = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean", "String": "String",
            "Float64": "Real", "Float32": "Real", **{name: "Integer" for name in FMI3_C_TYPES if "Int" in name}}
@@ -57,9 +54,9 @@ class Port:
         self.read, self.write = partial(getter, *arrays), partial(setter, *arrays)
 
 
-def c_types_of(model: FmuModel) -> Mapping[str, type]:
-    """The C types of a model's FMI version (``FMI3_C_TYPES`` for FMI 3.0, ``FMI2_C_TYPES`` for FMI 2.0)."""
-    return FMI3_C_TYPES if model.is_fmi3 else FMI2_C_TYPES
+def fmi_of(model: FmuModel) -> FmiVersion:
+    """The table of a model's FMI version (orchestrator/slaves/fmi.py: ``FMI2`` or ``FMI3``)."""
+    return fmi_version(model.is_fmi3)
 
 
 def variables_by_type(variables: Mapping[str, Variable], names: Sequence[str]) -> dict[str, list[Variable]]:
@@ -191,6 +188,11 @@ class Slave(ABC):
     def port_failed(self, port: Port, status: int, writing: bool) -> None:
         """Raise the ``FmuError`` of a ``port_call`` that returned the error ``status``."""
         raise NotImplementedError(f"{type(self).__name__}'s port calls return no status")
+
+    def port_call_name(self, port: Port, writing: bool) -> str:
+        """The FMI call that sets (``writing``) or gets ``port``'s values, for messages: ``fmi2GetReal``,
+        ``fmi3GetFloat32`` (by the slave's FMI version, ``fmi``; FMI 2.0's names for a slave without one)."""
+        return getattr(self, "fmi", FMI2).port_call(port.fmi_type, writing)
 
     # ------------------------------------------------------------------ state (FMI 2.0 §2.1.8)
     def save_state(self, into: object | None = None) -> object:

@@ -45,21 +45,8 @@ OVERFLOW_ENDED = b"e"
 RESULT = b"R"  # u32 length + pickle of the call's result
 FAILED = b"!"  # u32 length + pickle (fmu, call, time_s, status, log tail): an FmuError in the worker
 
-# the FMI calls a slow call makes, for errors, by FMI version ("step": STEP's, "get": GET's and REFRESH's,
-# followed by the port's FMI type)
-CALL_NAMES = {"instantiate": "fmi2Instantiate", "initialize": "fmi2SetupExperiment … fmi2ExitInitializationMode",
-              "port": "fmi2Instantiate (port set-up)", "set_values": "fmi2Set*", "get_values": "fmi2Get*",
-              "terminate": "fmi2Terminate", "close": "fmi2FreeInstance", "save_state": "fmi2GetFMUstate",
-              "restore_state": "fmi2SetFMUstate", "release_state": "fmi2FreeFMUstate",
-              "serialize_state": "fmi2SerializeFMUstate", "deserialize_state": "fmi2DeSerializeFMUstate",
-              "step": "fmi2DoStep", "get": "fmi2Get"}
-FMI3_CALL_NAMES = {"instantiate": "fmi3InstantiateCoSimulation",
-                   "initialize": "fmi3EnterInitializationMode … fmi3ExitInitializationMode",
-                   "port": "fmi3InstantiateCoSimulation (port set-up)", "set_values": "fmi3Set*",
-                   "get_values": "fmi3Get*", "terminate": "fmi3Terminate", "close": "fmi3FreeInstance",
-                   "save_state": "fmi3GetFMUState", "restore_state": "fmi3SetFMUState",
-                   "release_state": "fmi3FreeFMUState", "serialize_state": "fmi3SerializeFMUState",
-                   "deserialize_state": "fmi3DeserializeFMUState", "step": "fmi3DoStep", "get": "fmi3Get"}
+# The FMI calls a slow call makes, for errors, are the version table's (``FmiVersion.calls``, orchestrator/slaves/
+# fmi.py): a CALL's method names its operation ("step": STEP's; GET's and REFRESH's: ``FmiVersion.get_call``).
 
 _LENGTH = struct.Struct("<I")
 _INDEX = struct.Struct("<H")

@@ -2,9 +2,9 @@
 
 Started and owned by the master's ``IsolatedSlave`` (orchestrator/slaves/isolated.py), it hosts one FMU with
 the slave the master would host it with, ``FmuSlave`` for FMI 2.0 or ``Fmu3Slave`` for FMI 3.0
-(``fmu_slave_class``: so FMI statuses become ``FmuError`` exactly as in the master, and the FMU's log is captured
-the same way) and serves the master's calls over the channel of orchestrator/slaves/transport.py until the master closes
-it or goes away.
+(``fmu_slave_class``: so FMI statuses become ``FmuError`` exactly as in the master, with the same call names,
+and the FMU's log is captured the same way) and serves the master's calls over the channel of
+orchestrator/slaves/transport.py until the master closes it or goes away.
 
 It may run in another Python interpreter than the master (``[fmus.NAME] python``): it needs fmpy, the FMU's
 own dependencies and this repository on its path (the master puts the repository on ``PYTHONPATH``), and it
@@ -39,6 +39,7 @@ class _Worker:
 
     def __init__(self, command_fd: int, reply_fd: int, shm_fd: int):
         from . import transport
+        from .fmi import FMI2
 
         self.t = transport
         self.command_fd, self.reply_fd = command_fd, reply_fd
@@ -50,7 +51,7 @@ class _Worker:
         self.every_step_strings: list = []
         self.string_count = 0
         self.states: dict[int, object] = {}  # saved FMU states, by the number the master knows them by
-        self.calls = transport.CALL_NAMES  # the FMI calls of the FMU's version, for errors
+        self.fmi = FMI2  # the FMU's FMI version (its call names, for errors), once the master has named the FMU
 
     # ------------------------------------------------------------------ the loop
     def serve(self) -> None:
@@ -104,8 +105,8 @@ class _Worker:
                 name = self.slave.name if self.slave is not None else self.name
                 time_s = self.slave.time_s if self.slave is not None else 0.0
                 log = list(self.slave.log) if self.slave is not None else []
-                calls = self.calls
-                call = calls.get(method) or (calls["step"] if op == t.STEP else f"{calls['get']}*")
+                calls = self.fmi.calls
+                call = calls.get(method) or calls["step" if op == t.STEP else "get_values"]
                 self.reply(t.frame(t.FAILED, (name, call, time_s, "Error",
                                               [*log, f"[worker] {type(exc).__name__}: {exc}"])))
 
@@ -158,10 +159,10 @@ class _Worker:
         from pathlib import Path
 
         from . import fmu_slave_class
+        from .fmi import fmi_version
         from .fmu import LOG_TAIL_LINES
 
-        if instance.model.is_fmi3:
-            self.calls = self.t.FMI3_CALL_NAMES
+        self.fmi = fmi_version(instance.model.is_fmi3)
         log = self.t.SharedLog(self.memory, LOG_TAIL_LINES)
         self.name = instance.name  # for an error before the slave exists
         self.slave = fmu_slave_class(instance.model)(instance, Path(unzip_root), log=log)

@@ -606,8 +606,32 @@ def test_an_isolated_fmi3_slave_names_the_fmi3_calls_when_its_worker_dies(native
     assert not isinstance(errors["process"], FmuProcessError)
 
 
+def test_a_failing_set_names_its_call_why_and_variables_alike_in_both_hostings(native_fmu, tmp_path):
+    """``set_values``' ``why`` is in the error whether the FMU is in the master's process or in a worker: the
+    native FMU refuses to have its output y set (fmi2SetReal returns Error)."""
+    from orchestrator.slaves import in_process_slave
+
+    errors = {}
+    for isolation in HOSTINGS:
+        instance = load_scenario(_native_alone(native_fmu, tmp_path)).fmus["n"]
+        slave = IsolatedSlave(instance) if isolation == "process" else in_process_slave(instance)
+        try:
+            slave.instantiate()
+            slave.initialize({}, 0.0, None)
+            with pytest.raises(FmuError) as caught:
+                slave.set_values({"y": 2.0}, "scheduled event")
+        finally:
+            slave.shutdown()
+        errors[isolation] = caught.value
+    assert set(errors) == {"none", "process"}
+    assert errors["process"].call == errors["none"].call == "fmi2SetReal (scheduled event: y)"
+    assert str(errors["process"]) == str(errors["none"])
+    assert "failed in fmi2SetReal (scheduled event: y) at simulated time t = 0 s (status Error)" in str(errors["none"])
+
+
 def test_an_isolated_fmi3_slave_names_an_events_set_in_fmi3_terms(native_fmu3, tmp_path):
-    """An event's set, to the worker of an FMI 3.0 FMU that has died by then, is named fmi3Set*."""
+    """An event's set, to the worker of an FMI 3.0 FMU that has died by then, is named in FMI 3.0 terms, with why
+    and what it sets (as the FMU's own error would be)."""
     slave = IsolatedSlave(load_scenario(_native_alone(native_fmu3, tmp_path)).fmus["n"])
     try:
         slave.instantiate()
@@ -619,7 +643,7 @@ def test_an_isolated_fmi3_slave_names_an_events_set_in_fmi3_terms(native_fmu3, t
             slave.set_values({"steps": 5}, "scheduled event")
     finally:
         slave.shutdown()
-    assert caught.value.call == "fmi3Set* (scheduled event)"
+    assert caught.value.call == "fmi3SetInt32 (scheduled event: steps)"
 
 
 # ----------------------------------------------------------------------------------------------- sweeps

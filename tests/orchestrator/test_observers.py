@@ -155,6 +155,7 @@ def test_on_nonfinite_stop_fails_the_run_at_the_first_nan_with_a_finished_log(tm
         run_scenario(scenario, log_path=tmp_path / "stop.mcap", make_slave=lambda i: slaves[i.name])
     error = caught.value.error
     assert isinstance(error, NonFiniteOutput) and (error.fmu, error.variable) == ("src", "y")
+    assert error.call == "fmi2GetReal"  # the slave's get call of the port (a mock names FMI 2.0's)
     assert error.time_s == pytest.approx(0.3) and caught.value.summary.sim_end_s == pytest.approx(0.3)
     messages = read_log_messages(tmp_path / "stop.mcap")
     assert [round(v["sim_time_s"], 9) for topic, _, v in messages if topic == "/src"][-1] == 0.3  # the NaN step
@@ -204,3 +205,20 @@ def test_stop_when_without_stop_ends_at_the_last_log_time_mcap_can_hold(tmp_path
     with open_log(log) as opened:
         assert opened.status == "finished" and opened.end_ns == sim.epoch_ns + 3_500_000_000 < 2**64
     assert max(t for _, t, _ in read(log)) == sim.epoch_ns + 3_500_000_000
+
+
+def test_a_non_finite_output_names_the_get_call_of_its_fmi_version(tmp_path):
+    """An FMI 3.0 FMU's Float64 output is read by fmi3GetFloat64 (the slave's version table names it)."""
+    from orchestrator.slaves.fmi import FMI3
+
+    slaves = {"src": nan_after(0.3), "dst": consumer()}
+    slaves["src"].fmi = FMI3
+    for port in slaves["src"].port(["y"]).values():
+        assert slaves["src"].port_call_name(port, False) == "fmi3GetReal"  # a mock's port is of kind Real
+    slaves["src"].port_call_name = lambda port, writing: FMI3.port_call("Float64", writing)
+    scenario = scenario_of(slaves, NAN_LINK, stop_s=1.0, step_s=0.1)
+    scenario = replace(scenario, simulation=replace(scenario.simulation, on_nonfinite="stop"))
+    with pytest.raises(RunFailed) as caught:
+        run_scenario(scenario, record=False, make_slave=lambda i: slaves[i.name])
+    assert caught.value.error.call == "fmi3GetFloat64"
+    assert "failed in" not in str(caught.value.error)  # its headline names the output and its value
