@@ -285,7 +285,7 @@ class Execution:
     def _start_slaves(self, slave_factory: SlaveFactory | None, should_stop: Callable[[], bool]) -> None:
         """Create and instantiate every slave (``self.slaves`` in scenario order), hosted as
         ``orchestrator.hosting`` plans: the workers first, so that they are forked before an FMU is loaded into
-        this process (a fork after that starts a fresh interpreter instead, orchestrator/slaves/isolated.py)."""
+        this process (a fork after that starts a fresh interpreter instead, orchestrator/slaves/supervision.py)."""
         fmus = self.scenario.fmus
         if slave_factory is not None:
             for name, instance in fmus.items():

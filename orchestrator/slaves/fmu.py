@@ -247,14 +247,14 @@ class FmiSlave(Slave):
     # ---------------------------------------------------------------- the stepping loop
     def get(self, port: Port) -> None:
         status = port.read()
-        if status > ERROR_ABOVE:
+        if status > 1:  # ERROR_ABOVE, as a constant (the stepping loop)
             self.port_failed(port, status, False)
         if port.kind == "String":  # the FMU's buffers live only until its next call: keep our own copies
             port.values[:] = port.values[:]
 
     def set(self, port: Port) -> None:
         status = port.write()
-        if status > ERROR_ABOVE:
+        if status > 1:  # ERROR_ABOVE, as a constant (the stepping loop)
             self.port_failed(port, status, True)
 
     def port_call(self, port: Port, writing: bool):
@@ -337,7 +337,7 @@ class FmuSlave(FmiSlave):
 
     def do_step(self, time_s: float, step_s: float) -> bool:
         status = self._do_step(time_s, step_s, fmi2True)
-        if status > ERROR_ABOVE:
+        if status > 1:  # ERROR_ABOVE, as a constant (the stepping loop)
             if status == 2 and self._terminated():
                 self._state = "ended"
                 return False

@@ -20,7 +20,7 @@ from functools import partial
 
 from fmpy.fmi3 import FMU3Slave
 
-from .fmi import ERROR_ABOVE, FMI3
+from .fmi import FMI3
 from .fmu import FmiSlave, _address_call
 
 
@@ -57,7 +57,7 @@ class Fmu3Slave(FmiSlave):
         if self._terminate.value and status <= 2:  # OK, Warning or Discard with terminateSimulation
             self._state = "ended"
             return False
-        if status > ERROR_ABOVE:
+        if status > 1:  # ERROR_ABOVE, as a constant (the stepping loop)
             self._fail(self.fmi.calls["step"], status, time_s)
         if self._early.value:
             self.log.append(f"[Error] fmi3DoStep returned early at t = {self._last_time.value!r} s although "
