@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TypedDict
 
-from .scenario import Event, TriggeredEvent, Value
+from .model import Event, TriggeredEvent, Value
 from .slaves import Slave
 
 EventLog = Callable[[int, str], None]  # (t_ns, text): an /events line

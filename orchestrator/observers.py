@@ -13,8 +13,9 @@ and imports it itself, ``export_state``/``import_state`` (libcosim's ``export_cu
 
 ``step_complete`` may return a message: a request to end the run as *stopped* with that message (the
 ``stop_when`` condition does so). It is called at every step, so implementations keep it to a test and array
-reads: no lookups by name, no allocation. Observers of this module: the MCAP recording, the progress bar, the
-``stop_when`` condition, the non-finite check, the checkpoint writer and the run summary.
+reads: no lookups by name, no allocation. Observers of this module: the ``stop_when`` condition
+(``StopCondition``), the progress bar, the run summary (``SummaryObserver``), the non-finite check, the
+checkpoints (``CheckpointWriter``: attachments in the log) and the MCAP recording (``RecordingObserver``).
 """
 
 from __future__ import annotations
@@ -24,12 +25,12 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TypedDict
 
 from .algorithms import SlaveLinks
-from .checkpoint import MEDIA_TYPE, NAME_PREFIX
 from .errors import NonFiniteOutput
+from .logformat import CHECKPOINT_MEDIA_TYPE, CHECKPOINT_PREFIX
+from .model import NS_PER_S, Scenario, SignalRef, Value, Variable, error_signals, recorded_signals
 from .outcome import RunOutcome, RunSummary
 from .progress import Progress
 from .recorder import McapRecorder, Tap
-from .scenario import NS_PER_S, Scenario, SignalRef, Value, Variable, error_signals, recorded_signals
 from .slaves import Port, Slave
 
 PROGRESS_EVERY = 16  # steps between progress checks (each check is one clock read)
@@ -184,7 +185,8 @@ class CheckpointWriter(Observer):
 
     def step_complete(self, k: int, t_ns: int) -> None:
         if t_ns >= self.next_ns:
-            self.recorder.add_attachment(f"{NAME_PREFIX}{t_ns}", self.capture(k, t_ns).to_bytes(), MEDIA_TYPE)
+            self.recorder.add_attachment(f"{CHECKPOINT_PREFIX}{t_ns}", self.capture(k, t_ns).to_bytes(),
+                                         CHECKPOINT_MEDIA_TYPE)
             self.simulation_initialized(k, t_ns)
 
 

@@ -57,7 +57,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import TypedDict
 
 from .algorithms import Algorithm, SlaveLinks
-from .scenario import StepControl
+from .model import StepControl
 from .slaves import Slave
 
 GROWTH_MAX, SHRINK_MIN, SAFETY = 2.0, 0.2, 0.9

@@ -1,5 +1,10 @@
 """``spacecosim run`` and ``spacecosim validate``: run a scenario (or only check it).
 
+``run`` stands on the Python API (docs/api.md, "The CLI on the API"): it loads through ``sources.load_source``
+and runs through ``orchestrator.api.runs.execute``, the two functions ``orchestrator.run`` calls; what is its
+own is the command line: ``--set`` text, the output-path and checkpoint checks, the printed summary, the exit
+codes.
+
 ``validate`` imports neither fmpy nor numpy (nor the MCAP writer): the run's modules are imported by
 ``run_command`` only, so that ``spacecosim validate`` of built-in FMUs answers in a tenth of a second.
 """
@@ -15,10 +20,12 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ..summarytext import print_summary
+
 if TYPE_CHECKING:  # what a command needs is imported by its handler (a light --help, a fast validate)
     from ..checkpoint import Checkpoint
+    from ..model import Scenario
     from ..outcome import RunSummary
-    from ..scenario import Scenario
 
 EXIT_WRITE_ERROR = 74  # sysexits.h EX_IOERR: the log or the summary could not be written during the run
 
@@ -71,44 +78,12 @@ def load(args: argparse.Namespace) -> Scenario:
     (``.ssp``, its unzipped folder, or a bare ``.ssd``) is imported first, its notes on stderr; a folder without a
     system structure, or an FMU, is refused in one line (``InputKindError``): ``sources.load_source``, which
     ``orchestrator.run`` loads through too."""
-    from ..scenario import parse_override
+    from ..compose import parse_override
     from ..sources import load_source
 
     overrides = dict(parse_override(text) for text in args.overrides)
     return load_source(args.scenario, overrides, fmi=args.fmi,
                        note=lambda note: print(f"spacecosim {args.command}: note: {note}", file=sys.stderr))
-
-
-def duration(seconds: float) -> str:
-    """``101730 s (1.18 d)``: simulated spans in seconds, with days or hours when that helps."""
-    text = f"{seconds:,.10g} s"
-    if abs(seconds) >= 86_400:
-        return f"{text} ({seconds / 86_400:.2f} d)"
-    if abs(seconds) >= 3_600:
-        return f"{text} ({seconds / 3_600:.2f} h)"
-    return text
-
-
-def real_time(speed: float) -> str:
-    """``(13,593× real time)``, ``(2.5× real time)``, ``(0.4× real time)``: simulated seconds per wall second,
-    whole above 100, else to 3 significant digits (a run slower than the clock is not "0×")."""
-    if not speed > 0 or not math.isfinite(speed):
-        return ""
-    return f" ({speed:,.0f}× real time)" if speed >= 100 else f" ({speed:.3g}× real time)"
-
-
-def print_summary(summary: RunSummary, scenario: Scenario, stream=None) -> None:
-    stream = sys.stdout if stream is None else stream  # the stdout of the call, not of the import
-    wall = summary.wall_time_s
-    print(f"{summary.scenario}: {summary.status} — {summary.message}", file=stream)
-    print(f"  simulated {duration(summary.sim_end_s - summary.sim_start_s)} in {summary.steps} steps, "
-          f"wall {wall:.2f} s{real_time(summary.speed)}", file=stream)
-    for line in scenario.report:
-        value = summary.outputs.get(str(line.signal))
-        text = format(value, line.format) if value is not None and not isinstance(value, str) else str(value)
-        print(f"  {line.label}: {text}", file=stream)
-    if summary.log_path:
-        print(f"  log: {summary.log_path}", file=stream)
 
 
 def write_summary_json(path: Path | None, summary: RunSummary) -> bool:
@@ -160,15 +135,17 @@ def check_outputs(args: argparse.Namespace, default_log: bool = True) -> Scenari
 
 
 def run_command(args: argparse.Namespace) -> int:
+    """The scenario loaded and checked here (``check_outputs``, ``checkpoint_options``), run by the Python
+    API's ``execute`` (orchestrator/api/runs.py), what ``orchestrator.run`` runs through too."""
+    from ..api.runs import AUTO, execute
     from ..errors import LogWriteError, RunFailed, RunInterrupted
-    from ..execution import run_scenario
 
     scenario = check_outputs(args)
     every_ns, resume = checkpoint_options(args, scenario)
     try:
-        summary = run_scenario(scenario, args.output_dir, log_path=args.log, record=not args.no_record,
-                               progress=not args.quiet, checkpoint_every_ns=every_ns, resume=resume,
-                               overwrite=args.overwrite)
+        summary = execute(scenario, log=None if args.no_record else AUTO if args.log is None else args.log,
+                          output_dir=args.output_dir, progress=not args.quiet, overwrite=args.overwrite,
+                          checkpoint_every_ns=every_ns, resume=resume).summary
     except RunFailed as exc:
         written = write_summary_json(args.summary_json, exc.summary)
         if isinstance(exc.error, LogWriteError):

@@ -13,8 +13,8 @@ time, for testing algorithms and observers without building an FMU. ``make_slave
 
 from collections.abc import Callable
 
-from ..hosting import Hosting, note_hosted, plan_hosting
-from ..scenario import FmuInstance, FmuModel, Simulation
+from ..hosting import Hosting, plan_hosting
+from ..model import FmuInstance, FmuModel, Simulation
 from .base import Port, Slave, port_values, ports_by_kind
 from .fmu import FmiSlave, FmuSlave
 from .fmu3 import Fmu3Slave
@@ -43,7 +43,6 @@ def make_slave(instance: FmuInstance, simulation: Simulation, should_stop: Calla
     if hosting is None:
         hosting = plan_hosting(simulation, {instance.name: instance})[instance.name]
     if not hosting.in_worker:
-        note_hosted(hosting)
         return in_process_slave(instance)
     return IsolatedSlave(instance, python=hosting.python, step_timeout_s=hosting.step_timeout_s,
                          should_stop=should_stop)

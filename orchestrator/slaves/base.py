@@ -16,7 +16,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from functools import partial
 
-from ..scenario import FmuModel, Value, Variable
+from ..model import FmuModel, Value, Variable
 from .fmi import FMI2, FMI3, FmiVersion, fmi_version
 
 # The C type of one value, per FMI type of the get/set calls (``Variable.fmi_type``), by FMI version (fmi.py)

@@ -42,7 +42,7 @@ from .. import internals
 from ..archives import ArchiveError
 from ..archives import extract as extract_archive
 from ..errors import FmuError
-from ..scenario import FmuInstance, Value, Variable
+from ..model import FmuInstance, Value, Variable
 from .base import Port, Slave, ports_by_kind
 from .fmi import ERROR_ABOVE, FMI2, FmiVersion, values_call
 

@@ -33,7 +33,7 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 
 from ..errors import FmuError, FmuProcessError
-from ..scenario import FmuInstance, Value, Variable
+from ..model import FmuInstance, Value, Variable
 from . import transport as t
 from .base import Port, Slave, fmi_of, variables_by_type
 from .channel import INTERRUPT_GRACE_S, POLL_MS, WorkerChannel

@@ -10,8 +10,8 @@ from mock_systems import RING, ring
 
 from orchestrator.algorithms import link_slaves, make_algorithm
 from orchestrator.manipulators import ScheduledEvents, TriggeredEvents
+from orchestrator.model import Event, SignalRef, TriggeredEvent
 from orchestrator.observers import CheckpointWriter, NonFiniteCheck, Observer
-from orchestrator.scenario import Event, SignalRef, TriggeredEvent
 from orchestrator.stepcontrol import AdaptiveStepper
 
 NS = 1_000_000_000
