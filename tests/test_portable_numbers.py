@@ -70,13 +70,16 @@ def _variants() -> tuple[tuple[str, dict[str, str]], ...]:
 RUN_ALL = """
 import json, sys
 from orchestrator.cli import main
+from orchestrator.internals import end_process
 
 for scenario, sets, out in json.loads(sys.argv[1]):
     args = ["run", scenario, "--no-record", "-q", "--summary-json", out]
     for text in sets:
         args += ["--set", text]
     if main(args) != 0:
-        sys.exit(f"{scenario}: spacecosim run failed")
+        print(f"{scenario}: spacecosim run failed", file=sys.stderr)
+        end_process(1)
+end_process(0)  # as the spacecosim command ends: a pythonfmu FMU can abort a process at its normal exit
 """
 """Every shipped scenario run in one process by the CLI's own code (one interpreter, one BLAS load a variant:
 the kernel and thread count are chosen when the library loads; the built-in FMUs are re-entrant, so the runs
