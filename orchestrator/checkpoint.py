@@ -32,11 +32,9 @@ from typing import Any
 
 from .errors import CheckpointError
 from .logformat import CHECKPOINT_FORMAT, CHECKPOINT_MEDIA_TYPE, CHECKPOINT_PREFIX
+from .mcapfile import MAGIC, RECORD_HEADER, Opcode, walk_records
 from .model import NS_PER_S, Scenario
 
-MAGIC = b"\x89MCAP0\r\n"
-_RECORD = struct.Struct("<BQ")  # an MCAP record's opcode and length
-_ATTACHMENT, _DATA_END, _FOOTER = 0x09, 0x0F, 0x02
 # the fields of a Checkpoint that hold roles' exported states (AlgorithmState, StepperState, ScheduledState,
 # TriggeredState, NonFiniteState)
 ROLE_FIELDS = ("ports", "pending_events", "step_ns", "steps_rejected", "warned", "waiting_triggers")
@@ -158,7 +156,8 @@ def _checkpoint_attachments(log: Path) -> tuple[list[_Found], str]:
     """The checkpoint attachments of an MCAP log in file order, each checked against its CRC-32, and a note
     when the records of a finished log cannot be followed to its end (damage that may hide a checkpoint).
 
-    The records outside chunks are followed by their lengths (chunks are skipped, not decompressed) up to the
+    The records outside chunks are followed by their lengths (``mcapfile.walk_records``: chunks are skipped, not
+    decompressed) up to the
     end of the data section, or up to where the framing breaks: the last complete record of a log cut short,
     or a record whose length or opcode a flipped bit changed. Checkpoint records are also found by their
     names anywhere in the file (one pass of ``find``) and kept when their CRC holds, so that damage elsewhere,
@@ -175,21 +174,17 @@ def _checkpoint_attachments(log: Path) -> tuple[list[_Found], str]:
                 found: list[_Found] = []
                 broken = ""
                 mcap = data[:len(MAGIC)] == MAGIC
-                offset = len(MAGIC) if mcap else 0
-                while mcap and offset + _RECORD.size <= size:
-                    opcode, length = _RECORD.unpack_from(data, offset)
-                    if opcode in (_DATA_END, _FOOTER):
-                        break  # the end of the data section
-                    if length > size - offset - _RECORD.size:  # a record cut short (a kill), or damaged
-                        if data[size - len(MAGIC):] == MAGIC:  # a finished log: damaged
-                            broken = (f"{log}: the log is damaged at byte {offset} (a record there claims more "
-                                      "bytes than the file holds); a checkpoint after it may be lost")
-                        break
-                    if opcode == _ATTACHMENT:
-                        entry = _attachment(data[offset + _RECORD.size:offset + _RECORD.size + length], offset)
+                walk = walk_records(data, size) if mcap else None
+                for offset, opcode, length in walk.records if walk else ():
+                    if opcode == Opcode.ATTACHMENT:
+                        body = data[offset + RECORD_HEADER.size:offset + RECORD_HEADER.size + length]
+                        entry = _attachment(body, offset)
                         if entry is not None:
                             found.append(entry)
-                    offset += _RECORD.size + length
+                # a record cut short (a kill), or damaged: in a finished log (closing magic), damage
+                if walk and walk.broken_at is not None and data[size - len(MAGIC):] == MAGIC:
+                    broken = (f"{log}: the log is damaged at byte {walk.broken_at} (a record there claims more "
+                              "bytes than the file holds); a checkpoint after it may be lost")
                 known = {entry.offset for entry in found}  # and those a damaged length made it jump over
                 found += [entry for entry in _intact_beyond(data, len(MAGIC) if mcap else 0)
                           if entry.offset not in known]
@@ -202,7 +197,7 @@ def _checkpoint_attachments(log: Path) -> tuple[list[_Found], str]:
 
 
 _UNPARSED = "its record does not parse"
-_NAME_AT = _RECORD.size + 16 + 4  # an attachment's name: after opcode, length, log_time, create_time, its length
+_NAME_AT = RECORD_HEADER.size + 16 + 4  # an attachment's name: after opcode, length, log_time, create_time, its length
 
 
 def _intact_beyond(data, start: int) -> list[_Found]:
@@ -213,10 +208,10 @@ def _intact_beyond(data, start: int) -> list[_Found]:
     at = data.find(prefix, start + _NAME_AT)
     while at != -1:
         record = at - _NAME_AT
-        if data[record] == _ATTACHMENT:
+        if data[record] == Opcode.ATTACHMENT:
             (length,) = struct.unpack_from("<Q", data, record + 1)
-            if length <= size - record - _RECORD.size:
-                entry = _attachment(data[record + _RECORD.size:record + _RECORD.size + length], record)
+            if length <= size - record - RECORD_HEADER.size:
+                entry = _attachment(data[record + RECORD_HEADER.size:record + RECORD_HEADER.size + length], record)
                 if entry is not None and entry.damage != _UNPARSED:  # intact, or a whole record failing its CRC
                     found.append(entry)
         at = data.find(prefix, at + 1)

@@ -58,7 +58,7 @@ from ..logformat import (
     format_utc,
     signals_from_metadata,
 )
-from .mcapfile import MAGIC, Contents, chunk_bytes, messages_in_time_order, read_contents
+from ..mcapfile import MAGIC, Contents, chunk_bytes, messages_in_time_order, read_contents
 
 __all__ = ["EVENTS_TOPIC", "NS_PER_S", "FmuRecord", "LogChannel", "LogMessage", "ProvenanceRecord", "RunLog",
            "RunRecord", "ScheduledEvent", "Signal", "format_utc", "open_log", "select_signals", "series"]

@@ -3,8 +3,8 @@
 ``Slave`` (``base``) is the interface and its lifecycle contract; ``FmiSlave`` (``fmu``) hosts an FMI
 co-simulation FMU in this process through fmpy, whichever its version, driven by that version's table (``fmi``:
 call names, C types, status codes, shared with the channel to a worker); its classes ``FmuSlave`` (FMI 2.0,
-``fmu``) and ``Fmu3Slave`` (FMI 3.0, ``fmu3``) add what is code (``fmu_slave_class`` chooses by the model
-description's FMI version); ``IsolatedSlave`` (``isolated``) hosts either in a worker process of its own
+``fmu``) and ``Fmu3Slave`` (FMI 3.0, ``fmu3``) add what is code (``inprocess.fmu_slave_class`` chooses by the
+model description's FMI version); ``IsolatedSlave`` (``isolated``) hosts either in a worker process of its own
 (``worker``, over the channel of ``transport``: ``channel`` is the master's end of it, ``supervision`` the
 worker process); ``MockSlave`` (``mock``) is a pure-Python model whose outputs are functions of its inputs and
 time, for testing algorithms and observers without building an FMU. ``make_slave`` hosts an FMU as
@@ -14,23 +14,13 @@ time, for testing algorithms and observers without building an FMU. ``make_slave
 from collections.abc import Callable
 
 from ..hosting import Hosting, plan_hosting
-from ..model import FmuInstance, FmuModel, Simulation
-from .base import Port, Slave, port_values, ports_by_kind
+from ..model import FmuInstance, Simulation
+from .base import Port, Slave, port_values, ports_by_fmi_type
 from .fmu import FmiSlave, FmuSlave
 from .fmu3 import Fmu3Slave
+from .inprocess import fmu_slave_class, in_process_slave
 from .isolated import IsolatedSlave
 from .mock import MockSlave, MockVariable
-
-
-def fmu_slave_class(model: FmuModel) -> type[FmiSlave]:
-    """The in-process slave class of an FMU: ``Fmu3Slave`` for FMI 3.0, ``FmuSlave`` for FMI 2.0 (the
-    constructors take the same arguments)."""
-    return Fmu3Slave if model.is_fmi3 else FmuSlave
-
-
-def in_process_slave(instance: FmuInstance) -> Slave:
-    """The slave hosting ``instance`` in this process (FMI 2.0 or 3.0)."""
-    return fmu_slave_class(instance.model)(instance)
 
 
 def make_slave(instance: FmuInstance, simulation: Simulation, should_stop: Callable[[], bool] | None = None,
@@ -49,4 +39,4 @@ def make_slave(instance: FmuInstance, simulation: Simulation, should_stop: Calla
 
 
 __all__ = ["FmiSlave", "Fmu3Slave", "FmuSlave", "IsolatedSlave", "MockSlave", "MockVariable", "Port", "Slave",
-           "fmu_slave_class", "in_process_slave", "make_slave", "port_values", "ports_by_kind"]
+           "fmu_slave_class", "in_process_slave", "make_slave", "port_values", "ports_by_fmi_type"]

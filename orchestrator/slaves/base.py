@@ -68,7 +68,7 @@ def variables_by_type(variables: Mapping[str, Variable], names: Sequence[str]) -
     return by_type
 
 
-def ports_by_kind(variables: Mapping[str, Variable], names: Sequence[str],
+def ports_by_fmi_type(variables: Mapping[str, Variable], names: Sequence[str],
                   c_types: Mapping[str, type] = FMI2_C_TYPES) -> dict[str, Port]:
     """One ``Port`` per FMI type (``Variable.fmi_type``) for the named variables, in the order given, keyed by
     that type; ``c_types``: the C types of the FMI version (``FMI2_C_TYPES``, ``FMI3_C_TYPES``)."""

@@ -43,7 +43,7 @@ from ..archives import ArchiveError
 from ..archives import extract as extract_archive
 from ..errors import FmuError
 from ..model import FmuInstance, Value, Variable
-from .base import Port, Slave, ports_by_kind
+from .base import Port, Slave, ports_by_fmi_type
 from .fmi import ERROR_ABOVE, FMI2, FmiVersion, values_call
 
 LOG_TAIL_LINES = 20
@@ -154,7 +154,7 @@ class FmiSlave(Slave):
 
     def port(self, names: Sequence[str], *, every_step: bool = False) -> dict[str, Port]:  # noqa: ARG002
         """Ports (one per FMI type) for the named variables, bound to this instance's FMI functions."""
-        ports = ports_by_kind(self.variables, names, self.c_types)
+        ports = ports_by_fmi_type(self.variables, names, self.c_types)
         for port in ports.values():
             self.bind(port)
         return ports

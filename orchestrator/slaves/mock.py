@@ -26,7 +26,7 @@ from typing import Any
 
 from ..errors import FmuError
 from ..model import FmuInstance, FmuModel, Value, Variable
-from .base import Port, Slave, ports_by_kind
+from .base import Port, Slave, ports_by_fmi_type
 
 OutputFunction = Callable[[float, Mapping[str, Any]], Value]
 StepFunction = Callable[[float, float, dict[str, Any]], "bool | None"]
@@ -105,7 +105,7 @@ class MockSlave(Slave):
         self._state = "stepping"
 
     def port(self, names: Sequence[str], *, every_step: bool = False) -> dict[str, Port]:  # noqa: ARG002
-        return ports_by_kind(self.variables, names)
+        return ports_by_fmi_type(self.variables, names)
 
     def set_values(self, values: Mapping[str, Value], why: str = "") -> None:
         self.calls.append((f"fmi2Set* ({why})" if why else "fmi2Set*", self.time_s))

@@ -158,9 +158,9 @@ class _Worker:
     def call_instantiate(self, instance, unzip_root: str) -> dict:
         from pathlib import Path
 
-        from . import fmu_slave_class
         from .fmi import fmi_version
         from .fmu import LOG_TAIL_LINES
+        from .inprocess import fmu_slave_class
 
         self.fmi = fmi_version(instance.model.is_fmi3)
         log = self.t.SharedLog(self.memory, LOG_TAIL_LINES)

@@ -1,4 +1,6 @@
-"""The MCAP file layer of the reader: which records a log holds, read so that damage is found and named.
+"""The MCAP file layer: which records a log holds, read so that damage is found and named (the log reader's
+``read_contents``), and the walk over a file's top-level records by their lengths (``walk_records``, what a
+resume reads to find its checkpoints without decompressing a chunk: orchestrator/checkpoint.py).
 
 An MCAP file (https://mcap.dev/spec) protects its bytes with CRC-32s: each chunk carries the CRC of its
 uncompressed records, the ``DataEnd`` record the CRC of the whole data section (magic, header, chunks,
@@ -87,6 +89,33 @@ class Contents:
     indexed: bool = False  # read through the verified summary
     cut: str | None = None  # why and where a log cut short ends
     damage: list[str] = field(default_factory=list)  # what is damaged, one entry per record
+
+
+@dataclass(frozen=True)
+class Walk:
+    """The top-level records of an MCAP file's data section, as ``walk_records`` found them: (offset, opcode,
+    length) of each whole record in file order, and where the framing broke, if it did."""
+
+    records: list[tuple[int, int, int]]
+    broken_at: int | None = None  # the offset of a record that claims more bytes than the file holds
+
+
+def walk_records(data, size: int) -> Walk:
+    """The records of the data section of the MCAP file whose bytes are ``data`` (``bytes`` or an ``mmap``,
+    ``size`` of them), followed by their lengths from the magic on (chunks are skipped whole, never
+    decompressed) up to the ``DataEnd`` or ``Footer`` record, the end of the file, or a record whose length
+    runs past the end (cut short by a kill, or a length a flipped bit changed: ``broken_at``)."""
+    records: list[tuple[int, int, int]] = []
+    offset = MAGIC_SIZE
+    while offset + RECORD_HEADER.size <= size:
+        opcode, length = RECORD_HEADER.unpack_from(data, offset)
+        if opcode in (Opcode.DATA_END, Opcode.FOOTER):
+            break
+        if length > size - offset - RECORD_HEADER.size:
+            return Walk(records, offset)
+        records.append((offset, opcode, length))
+        offset += RECORD_HEADER.size + length
+    return Walk(records)
 
 
 def record_name(opcode: int) -> str:
