@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import os
 import pickle
+import queue
 import selectors
 import signal
 import socket
@@ -105,6 +106,37 @@ def _become_the_command(args: list[str], cwd: str, env: dict[str, str], out_fd: 
         os._exit(status)
 
 
+class _Launcher:
+    """Starts processes from one thread that lives as long as this process. The server asks for SIGKILL when
+    its parent ends (``die_with_parent``: PR_SET_PDEATHSIG), and Linux sends that signal when the *thread* that
+    started it ends: a server started by a test's pool thread (``run_cli`` called from a ThreadPoolExecutor)
+    was killed when that thread ended, under a later test's command (a connection reset)."""
+
+    def __init__(self) -> None:
+        self._requests: queue.SimpleQueue = queue.SimpleQueue()
+        threading.Thread(target=self._serve, name="warm-cli-launcher", daemon=True).start()
+
+    def _serve(self) -> None:
+        while True:
+            start, answer = self._requests.get()
+            try:
+                answer.put((True, start()))
+            except BaseException as exc:  # noqa: BLE001 - handed to the caller
+                answer.put((False, exc))
+
+    def start(self, start):
+        """``start()`` run in the launcher's thread; its result (or its exception, raised here)."""
+        answer: queue.SimpleQueue = queue.SimpleQueue()
+        self._requests.put((start, answer))
+        ok, value = answer.get()
+        if not ok:
+            raise value
+        return value
+
+
+_LAUNCHER: _Launcher | None = None
+
+
 class WarmCli:
     """The caller's side: starts the server on first use (again if it died), one call at a time."""
 
@@ -120,9 +152,12 @@ class WarmCli:
         code = (f"import socket, sys; sys.path.pop(0); sys.path.insert(0, {str(Path(__file__).parent)!r}); "
                 f"import warm_cli; sys.path.pop(0); sys.path.insert(0, ''); "
                 f"warm_cli.serve(socket.socket(fileno={theirs.fileno()}), {os.getpid()})")
-        self._server = subprocess.Popen([sys.executable, "-c", code], pass_fds=(theirs.fileno(),),
-                                        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                        cwd=Path(__file__).resolve().parents[1])
+        global _LAUNCHER
+        if _LAUNCHER is None:
+            _LAUNCHER = _Launcher()
+        self._server = _LAUNCHER.start(lambda: subprocess.Popen(
+            [sys.executable, "-c", code], pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL, cwd=Path(__file__).resolve().parents[1]))
         theirs.close()
         self._sock = mine
         return mine
