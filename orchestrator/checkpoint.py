@@ -37,7 +37,8 @@ from .model import NS_PER_S, Scenario
 
 # the fields of a Checkpoint that hold roles' exported states (AlgorithmState, StepperState, ScheduledState,
 # TriggeredState, NonFiniteState)
-ROLE_FIELDS = ("ports", "pending_events", "step_ns", "steps_rejected", "warned", "waiting_triggers")
+ROLE_FIELDS = ("ports", "pending_events", "step_ns", "steps_rejected", "peak_slopes", "previous_step_s", "warned",
+               "waiting_triggers")
 
 
 @dataclass
@@ -53,6 +54,8 @@ class Checkpoint:
     pending_events: int = 0  # how many scheduled events were still to come
     step_ns: int | None = None  # the adaptive stepper's next step
     steps_rejected: int = 0
+    peak_slopes: list[float] = field(default_factory=list)  # its last accepted step's mean slopes (peak_tolerance)
+    previous_step_s: float = 0.0  # and that step's length [s] (0: none, as in checkpoints written before)
     warned: list[list[str]] = field(default_factory=list)  # [fmu, variable] already warned non-finite
     warnings: list[str] = field(default_factory=list)  # the run's own: its summary's warnings so far
     waiting_triggers: list[int] = field(default_factory=list)  # indices of the 'when' events not applied yet

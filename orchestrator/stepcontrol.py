@@ -100,11 +100,15 @@ def coupling_signals(links: Mapping[str, SlaveLinks]) -> list[tuple[object, int]
 
 
 class StepperState(TypedDict):
-    """What the step controller carries from one accepted step to the next (a checkpoint's ``step_ns`` and
-    ``steps_rejected``): the next step's size [ns] and how many steps it has rejected."""
+    """What the step controller carries from one accepted step to the next (a checkpoint's ``step_ns``,
+    ``steps_rejected``, ``peak_slopes`` and ``previous_step_s``): the next step's size [ns], how many steps it
+    has rejected, and for ``peak_tolerance`` the last accepted step's mean slopes [unit/s] and length [s], from
+    which the next step's curvature bound is taken."""
 
     step_ns: int | None
     steps_rejected: int
+    peak_slopes: list[float]
+    previous_step_s: float
 
 
 class AdaptiveStepper:
@@ -141,12 +145,20 @@ class AdaptiveStepper:
         self.since_save: list[tuple[int, int]] | None = None  # accepted steps (start, end) [ns] since the save
 
     def export_state(self) -> StepperState:
-        return {"step_ns": self.h_ns, "steps_rejected": self.rejected}
+        return {"step_ns": self.h_ns, "steps_rejected": self.rejected, "peak_slopes": list(self._slopes),
+                "previous_step_s": self._previous_h_s}
 
     def import_state(self, state: StepperState) -> None:
-        """The step size and the count of a checkpoint; the states saved for rollback are saved anew at the next
-        step (``advance``)."""
+        """The step size, the count and the last accepted step's slopes of a checkpoint (a checkpoint written
+        before they were kept has none: the first step after it then goes without the curvature bound, as
+        after an event); the states saved for rollback are saved anew at the next step (``advance``)."""
         self.h_ns, self.rejected = state["step_ns"], state["steps_rejected"]
+        slopes = state.get("peak_slopes") or []
+        if len(slopes) == len(self._slopes):
+            self._slopes[:] = slopes
+            self._previous_h_s = float(state.get("previous_step_s", 0.0))
+        else:
+            self._previous_h_s = 0.0
 
     def _step(self, t_ns: int, h_ns: int) -> bool:
         return self.algorithm.step_by(t_ns / 1e9, h_ns / 1e9)

@@ -105,6 +105,40 @@ def test_resume_through_the_cli_equals_the_uninterrupted_run(oscillator, tmp_pat
     assert a["outputs"] == b["outputs"] and a["statistics"]["steps"] == b["statistics"]["steps"]
 
 
+PEAK_CONTROL = """
+[simulation.step_control]
+error_test = "bounded-difference"
+signals = ["a.y"]
+tolerance = 0.5
+absolute_tolerance = 1e-6
+peak_tolerance = 0.00001
+min_step = 0.001
+max_step = 0.5
+"""
+
+
+def test_an_adaptive_run_with_a_peak_tolerance_resumes_onto_the_uninterrupted_steps(oscillator, tmp_path, run_cli):
+    """The bounded-difference test with ``peak_tolerance`` bounds the curvature from the last accepted step's
+    slopes (orchestrator/stepcontrol.py): a resumed run must start from them too, or its first steps are others
+    than the uninterrupted run's and so is every later one."""
+    path = oscillator(stop=6.0, step=0.05)
+    path.write_text(path.read_text() + PEAK_CONTROL)
+    whole = run_cli("run", path, "--no-record", "-q", "--summary-json", tmp_path / "whole.json")
+    assert whole.returncode == 0, whole.stderr
+    first = run_cli("run", path, "--log", tmp_path / "first.mcap", "-q", "--checkpoint-every", "2.5")
+    assert first.returncode == 0, first.stderr
+    checkpoint = last_checkpoint(tmp_path / "first.mcap")
+    assert 5 * NS <= checkpoint.t_ns < 6 * NS and len(checkpoint.peak_slopes) == 1  # a.y's, mid-run
+    resumed = run_cli("run", path, "--resume", tmp_path / "first.mcap", "--log", tmp_path / "second.mcap", "-q",
+                      "--summary-json", tmp_path / "resumed.json")
+    assert resumed.returncode == 0, resumed.stderr
+    a, b = (json.loads((tmp_path / name).read_text()) for name in ("whole.json", "resumed.json"))
+    assert a["statistics"]["steps"] > 40  # adaptive: the step follows the curvature of cos t
+    assert a["outputs"] == b["outputs"]
+    assert (a["statistics"]["steps"], a["statistics"]["steps_rejected"]) == (
+        b["statistics"]["steps"], b["statistics"]["steps_rejected"])
+
+
 def test_checkpoints_need_a_log_and_fmus_that_serialize_their_state(oscillator, native_fmu, run_cli):
     path = oscillator(stop=1.0, step=0.1, fmu_a=native_fmu)
     done = run_cli("run", path, "--no-record", "-q", "--checkpoint-every", "0.5")
