@@ -10,9 +10,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from .outcome import RunSummary
+if TYPE_CHECKING:  # annotations only: the CLI's start (--help) imports no scenario type
+    from .outcome import RunSummary
 
 
 def show(value: Any, limit: int = 60) -> str:

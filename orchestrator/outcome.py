@@ -8,9 +8,10 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from .model import Value
+if TYPE_CHECKING:  # annotations only
+    from .model import Value
 
 
 class Status(StrEnum):
