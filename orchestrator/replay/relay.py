@@ -111,6 +111,11 @@ class Relay:
                 await self._relay(reader, writer)
             except OSError:  # a peer went away (reset, broken pipe): only this connection ends
                 pass
+            except asyncio.CancelledError:
+                # ``stop`` cancels the open connections. Ending normally here matters: on Python 3.11 the
+                # server's done-callback calls ``task.exception()``, which raises for a cancelled task and
+                # prints "Exception in callback … CancelledError" with a traceback (fixed in 3.12).
+                pass
             finally:
                 tasks.discard(task)
                 with contextlib.suppress(Exception):

@@ -280,3 +280,34 @@ def test_the_relay_survives_garbage_and_half_requests_then_serves_a_client():
     finally:
         relay.stop()
         server.stop()
+
+
+def test_stopping_the_relay_with_connections_open_prints_nothing(caplog):
+    """``stop`` cancels the connections still open (here: one that sent nothing yet, one relayed to the SDK's
+    server); each ends quietly. On Python 3.11 a connection task that ended cancelled made asyncio's own
+    done-callback raise, which the event loop reports as an error with a traceback (the CI run of 2026-12-24
+    printed it at the end of ``replay serve``)."""
+    import logging
+    import socket
+
+    import foxglove
+
+    from orchestrator.replay.relay import Relay
+
+    server = foxglove.start_server(host="127.0.0.1", port=0)
+    relay = Relay("127.0.0.1", 0, server.port)
+    relay.start()
+    waiting = socket.create_connection(("127.0.0.1", relay.port), timeout=5)  # no request yet
+    relayed = socket.create_connection(("127.0.0.1", relay.port), timeout=5)
+    try:
+        relayed.sendall(b"GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                        b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
+                        b"Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n")
+        relayed.recv(4096)  # the SDK's answer: the connection is now piped both ways
+        with caplog.at_level(logging.ERROR, logger="asyncio"):
+            relay.stop()
+    finally:
+        waiting.close()
+        relayed.close()
+        server.stop()
+    assert not [r for r in caplog.records if r.name == "asyncio"], [r.getMessage() for r in caplog.records]
