@@ -60,15 +60,24 @@ def writer_of(path: Path) -> str:
     return "another process"
 
 
-def _refuse_if_locked(fd: int, path: Path) -> None:
+def lock_exclusively(fd: int) -> bool:
+    """An exclusive lock on the open file ``fd``, without waiting: False when another process holds one. True
+    also on a file system without locks (some network mounts), where only the caller's other claims hold (a
+    log's O_EXCL creation)."""
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
+        return False
+    except OSError:  # no locks on this file system
+        pass
+    return True
+
+
+def _refuse_if_locked(fd: int, path: Path) -> None:
+    if not lock_exclusively(fd):
         os.close(fd)
         raise RecordingError(f"cannot write the log {path}: another run is writing it ({writer_of(path)}); give "
-                             "this run another log") from None
-    except OSError:  # a file system without locks (some network mounts): the claim by O_EXCL still holds
-        pass
+                             "this run another log")
 
 
 class LogFile(io.RawIOBase):

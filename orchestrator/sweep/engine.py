@@ -15,7 +15,6 @@ A runner starts tasks and reports their outcomes:
 from __future__ import annotations
 
 import concurrent.futures
-import fcntl
 import os
 import threading
 import time
@@ -254,7 +253,7 @@ def lock_output_folder(folder: Path) -> int:
     """Create the output folder and take its lock (``.spacecosim-sweep.lock``, an exclusive ``flock`` held
     while the sweep runs, released by the kernel however it ends); the lock's descriptor. ``SweepError``
     naming the sweep that holds it, or why the folder cannot be written."""
-    from ..logfile import os_error_text, writer_of
+    from ..logfile import lock_exclusively, os_error_text, writer_of
 
     path = Path(folder) / LOCK_FILE
     try:
@@ -262,14 +261,10 @@ def lock_output_folder(folder: Path) -> int:
         fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o666)
     except OSError as exc:
         raise SweepError(f"cannot write into the output folder {folder}: {os_error_text(exc)}") from None
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
+    if not lock_exclusively(fd):
         os.close(fd)
         raise SweepError(f"{folder} is the output folder of another sweep running now ({writer_of(path)}); give "
-                         "this one another folder (-o), or wait for it") from None
-    except OSError:  # a file system without locks
-        pass
+                         "this one another folder (-o), or wait for it")
     return fd
 
 

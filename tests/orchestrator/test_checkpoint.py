@@ -44,6 +44,14 @@ def the_scenario(slaves):
     return scenario_of(slaves, RING, step_s=0.05, stop_s=2.0, events=(early, event, late))
 
 
+def quiet_log(path, checkpoint_every_ns: int | None = round(0.5 * NS)):
+    """The log at ``path`` of the whole quiet run of ``the_scenario``, with checkpoints that often."""
+    slaves = {**ring(), "c": quiet()}
+    run_scenario(the_scenario(slaves), log_path=path, make_slave=lambda i: slaves[i.name],
+                 checkpoint_every_ns=checkpoint_every_ns)
+    return path
+
+
 def test_a_run_resumed_from_its_last_checkpoint_equals_the_uninterrupted_run(tmp_path):
     whole_slaves = {**ring(), "c": quiet()}
     whole = run_scenario(the_scenario(whole_slaves), record=False, make_slave=lambda i: whole_slaves[i.name])
@@ -71,9 +79,7 @@ def test_a_run_resumed_from_its_last_checkpoint_equals_the_uninterrupted_run(tmp
 
 
 def test_a_checkpoint_of_another_scenario_is_refused(tmp_path):
-    slaves = {**ring(), "c": quiet()}
-    log = tmp_path / "a.mcap"
-    run_scenario(the_scenario(slaves), log_path=log, make_slave=lambda i: slaves[i.name], checkpoint_every_ns=NS)
+    log = quiet_log(tmp_path / "a.mcap", NS)
     other = {**ring(), "c": quiet()}
     changed = replace(the_scenario(other), merged={"simulation": {"step": 0.1}})
     with pytest.raises(CheckpointError, match="another scenario"):
@@ -81,27 +87,31 @@ def test_a_checkpoint_of_another_scenario_is_refused(tmp_path):
 
 
 def test_a_log_without_checkpoints_or_a_damaged_one_is_a_clear_error(tmp_path):
-    slaves = {**ring(), "c": quiet()}
-    log = tmp_path / "plain.mcap"
-    run_scenario(the_scenario(slaves), log_path=log, make_slave=lambda i: slaves[i.name])
+    log = quiet_log(tmp_path / "plain.mcap", None)
     with pytest.raises(CheckpointError, match="has no checkpoint"):
         last_checkpoint(log)
     with pytest.raises(CheckpointError, match="damaged checkpoint"):
         Checkpoint.from_bytes(b'{"format": 1, "k": 3}', f"{log}: {CHECKPOINT_PREFIX}0")
 
 
-def test_resume_through_the_cli_equals_the_uninterrupted_run(oscillator, tmp_path, run_cli):
-    """The linear test FMU serializes its state (pythonfmu's handle-state/serialize-state options)."""
-    path = oscillator(stop=2.0, step=0.05)
+def whole_and_resumed(path, every_s: str, tmp_path, run_cli) -> tuple[dict, dict, Checkpoint]:
+    """Through the CLI: the summaries of the whole run of ``path`` and of the run resumed from the last
+    checkpoint (written every ``every_s``) of a first run, and that checkpoint."""
     whole = run_cli("run", path, "--no-record", "-q", "--summary-json", tmp_path / "whole.json")
     assert whole.returncode == 0, whole.stderr
-    first = run_cli("run", path, "--log", tmp_path / "first.mcap", "-q", "--checkpoint-every", "0.7")
+    first = run_cli("run", path, "--log", tmp_path / "first.mcap", "-q", "--checkpoint-every", every_s)
     assert first.returncode == 0, first.stderr
-    assert last_checkpoint(tmp_path / "first.mcap").t_ns == round(1.4 * NS)
     resumed = run_cli("run", path, "--resume", tmp_path / "first.mcap", "--log", tmp_path / "second.mcap", "-q",
                       "--summary-json", tmp_path / "resumed.json")
     assert resumed.returncode == 0, resumed.stderr
     a, b = (json.loads((tmp_path / name).read_text()) for name in ("whole.json", "resumed.json"))
+    return a, b, last_checkpoint(tmp_path / "first.mcap")
+
+
+def test_resume_through_the_cli_equals_the_uninterrupted_run(oscillator, tmp_path, run_cli):
+    """The linear test FMU serializes its state (pythonfmu's handle-state/serialize-state options)."""
+    a, b, checkpoint = whole_and_resumed(oscillator(stop=2.0, step=0.05), "0.7", tmp_path, run_cli)
+    assert checkpoint.t_ns == round(1.4 * NS)
     assert a["outputs"] == b["outputs"] and a["statistics"]["steps"] == b["statistics"]["steps"]
 
 
@@ -123,16 +133,8 @@ def test_an_adaptive_run_with_a_peak_tolerance_resumes_onto_the_uninterrupted_st
     than the uninterrupted run's and so is every later one."""
     path = oscillator(stop=6.0, step=0.05)
     path.write_text(path.read_text() + PEAK_CONTROL)
-    whole = run_cli("run", path, "--no-record", "-q", "--summary-json", tmp_path / "whole.json")
-    assert whole.returncode == 0, whole.stderr
-    first = run_cli("run", path, "--log", tmp_path / "first.mcap", "-q", "--checkpoint-every", "2.5")
-    assert first.returncode == 0, first.stderr
-    checkpoint = last_checkpoint(tmp_path / "first.mcap")
+    a, b, checkpoint = whole_and_resumed(path, "2.5", tmp_path, run_cli)
     assert 5 * NS <= checkpoint.t_ns < 6 * NS and len(checkpoint.peak_slopes) == 1  # a.y's, mid-run
-    resumed = run_cli("run", path, "--resume", tmp_path / "first.mcap", "--log", tmp_path / "second.mcap", "-q",
-                      "--summary-json", tmp_path / "resumed.json")
-    assert resumed.returncode == 0, resumed.stderr
-    a, b = (json.loads((tmp_path / name).read_text()) for name in ("whole.json", "resumed.json"))
     assert a["statistics"]["steps"] > 40  # adaptive: the step follows the curvature of cos t
     assert a["outputs"] == b["outputs"]
     assert (a["statistics"]["steps"], a["statistics"]["steps_rejected"]) == (
@@ -209,10 +211,7 @@ def test_a_flipped_bit_in_the_last_checkpoint_falls_back_to_the_one_before_with_
 
 
 def test_a_log_whose_every_checkpoint_is_damaged_is_refused(tmp_path):
-    slaves = {**ring(), "c": quiet()}
-    log = tmp_path / "all.mcap"
-    run_scenario(the_scenario(slaves), log_path=log, make_slave=lambda i: slaves[i.name],
-                 checkpoint_every_ns=round(0.5 * NS))
+    log = quiet_log(tmp_path / "all.mcap")
     data = bytearray(log.read_bytes())
     for _, start, end in _attachment_data_spans(bytes(data)):
         if b'"ports"' in data[start:end]:
@@ -224,10 +223,7 @@ def test_a_log_whose_every_checkpoint_is_damaged_is_refused(tmp_path):
 
 
 def test_a_checkpoint_cut_short_by_a_kill_is_passed_over_for_the_last_complete_one(tmp_path):
-    slaves = {**ring(), "c": quiet()}
-    log = tmp_path / "cut.mcap"
-    run_scenario(the_scenario(slaves), log_path=log, make_slave=lambda i: slaves[i.name],
-                 checkpoint_every_ns=round(0.5 * NS))
+    log = quiet_log(tmp_path / "cut.mcap")
     data = log.read_bytes()
     last = _attachment_data_spans(data)[-1]
     (tmp_path / "killed.mcap").write_bytes(data[:last[1] + 10])  # the file ends inside the last checkpoint
@@ -239,10 +235,7 @@ def test_a_checkpoint_record_claiming_an_impossible_data_length_is_damage_not_a_
     """Found by the fuzzing (tests/fuzz/edges.py): bytes overwritten in a checkpoint's data length field."""
     import struct
 
-    slaves = {**ring(), "c": quiet()}
-    log = tmp_path / "long.mcap"
-    run_scenario(the_scenario(slaves), log_path=log, make_slave=lambda i: slaves[i.name],
-                 checkpoint_every_ns=round(0.5 * NS))
+    log = quiet_log(tmp_path / "long.mcap")
     data = bytearray(log.read_bytes())
     _, start, _ = _attachment_data_spans(bytes(data))[-1]
     struct.pack_into("<Q", data, start - 8, 2**64 - 1)  # the last checkpoint's data length
