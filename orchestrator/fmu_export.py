@@ -40,9 +40,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree
 
-from .build import REQUIREMENTS_ENTRY, set_unit_definitions
+from .build import REQUIREMENTS_ENTRY
 from .errors import FmuExportError
 from .model import NS_PER_S, Scenario, Value, Variable, recorded_signals
+from .packaging import set_unit_definitions
 from .units import SiUnit, si_unit
 
 LINK_PREFIX = "links."  # the container's local variables that hold linked values

@@ -22,8 +22,9 @@ import zipfile
 from collections.abc import Iterable
 from functools import cache
 
-from ..build import _distribution_name, _module_distributions, project_dependencies
+from ..build import project_dependencies
 from ..model import Scenario
+from ..packaging import distribution_name, module_distributions
 
 BASE = ("orchestrator.sweep.child", "orchestrator.execution", "fmpy", "fmpy.fmi2", "mcap.writer", "numpy",
         "pythonfmu", "pythonfmu.fmi2slave", "scipy.optimize", "threadpoolctl")
@@ -40,10 +41,10 @@ def preload(scenario: Scenario | None) -> list[str]:
 
 def required_modules(fmus: Iterable) -> list[str]:
     """The top-level modules of the project's dependencies that these FMU files require, sorted."""
-    wanted = {_distribution_name(line) for path in fmus for line in _requirement_lines(str(path))}
-    own = {_distribution_name(requirement) for requirement in project_dependencies()}
-    return sorted({module for module, dists in _module_distributions().items() if not module.startswith("_")
-                   and any(_distribution_name(d) in wanted & own for d in dists)})
+    wanted = {distribution_name(line) for path in fmus for line in _requirement_lines(str(path))}
+    own = {distribution_name(requirement) for requirement in project_dependencies()}
+    return sorted({module for module, dists in module_distributions().items() if not module.startswith("_")
+                   and any(distribution_name(d) in wanted & own for d in dists)})
 
 
 @cache

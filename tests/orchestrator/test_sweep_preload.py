@@ -15,7 +15,8 @@ import zipfile
 
 from helpers import REPO_ROOT, run_python
 
-from orchestrator.build import REQUIREMENTS_ENTRY, FmuSource, build_fmu, write_requirements
+from orchestrator.build import REQUIREMENTS_ENTRY, FmuSource, build_fmu
+from orchestrator.packaging import write_requirements
 from orchestrator.scenario import load_scenario
 from orchestrator.sweep.preload import BASE, WARM_UP, preload
 
