@@ -37,6 +37,8 @@ def read_fmu_model(path: Path) -> FmuModel:
     An FMU in the build folder (``build.build_dir``: the built-in FMUs) is read once: what was read is kept
     beside it (``<name>.fmu.model.json``, for the file's size and modification time), so that validating a
     scenario of built-in FMUs needs neither fmpy nor numpy (``spacecosim validate`` in a tenth of a second).
+    Any other FMU is read once per process for its size and modification time: a sweep validates every case,
+    the fuzzing thousands of scenarios, against the same few FMUs (4 ms a parse of a small one).
     """
     path = Path(path)
     cache = _model_cache_file(path)
@@ -44,10 +46,25 @@ def read_fmu_model(path: Path) -> FmuModel:
         model = _cached_model(path, cache)
         if model is not None:
             return model
-    model = _read_model_description(path)
-    if cache is not None:
+        model = _read_model_description(path)
         _write_model_cache(model, cache)
+        return model
+    try:
+        key = (str(path), *_stamp(path))
+    except (OSError, ValueError):  # no such file (or no usable name): the reading below says what is wrong
+        key = None
+    model = _READ.get(key) if key is not None else None
+    if model is None:
+        model = _read_model_description(path)
+        if key is not None:
+            if len(_READ) >= _READ_MOST:
+                _READ.pop(next(iter(_READ)))
+            _READ[key] = model
     return model
+
+
+_READ: dict[tuple, FmuModel] = {}  # (path, size, modification time) -> what was read from it in this process
+_READ_MOST = 256
 
 
 def _model_cache_file(path: Path) -> Path | None:
