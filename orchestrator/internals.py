@@ -20,11 +20,18 @@ loudly when the pinned fmpy or Python versions stop providing what is used here.
    (freeing it would crash a later garbage collection), and its C++ static objects, destroyed after the
    interpreter is finalized, can corrupt the heap at exit ("corrupted double-linked list") after all work is
    done. Such a process flushes its output and ends with ``os._exit``.
-4. **The fork server's liveness pipe** (``multiprocessing.forkserver._forkserver._forkserver_alive_fd``): the
+5. **The fork server's liveness pipe** (``multiprocessing.forkserver._forkserver._forkserver_alive_fd``): the
    fork server ends when the write end of this pipe, held by the process that started it, reaches end of file
    — but every child it forks inherits a copy (so that a child could use the same server), and a sweep's case
    that hangs then keeps the server, and itself, alive after the sweep process was killed (issue 21). A case
    process never starts cases of its own: it closes its copy at once (``forget_fork_server``).
+6. **genpy's temporary modules** (mcap-ros1-support's vendored ``genpy.dynamic``): the ROS 1 decoder of a
+   schema is a Python module genpy writes into a new folder ``<tmp>/genpy_*``, appends to ``sys.path`` and
+   imports, leaving the folder's removal to ``atexit`` — which ``os._exit`` (above; and every multiprocessing
+   child) skips: one folder left in the temporary directory per schema and process (9 384 on this machine after
+   two days of tests and replays). ``drop_generated_modules`` deletes the module's files once it is imported,
+   takes the folder off ``sys.path``, and leaves the empty folder to genpy's ``atexit`` call, or to
+   ``end_process``.
 """
 
 from __future__ import annotations
@@ -133,6 +140,7 @@ def end_process(code: int) -> None:
     """End this process with exit status ``code``: ``os._exit`` after flushing when an FMU was loaded here,
     ``sys.exit`` otherwise."""
     if _FMUS_LOADED:
+        remove_generated_folders()  # what genpy's atexit call would have removed (6.)
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
@@ -154,3 +162,35 @@ def forget_fork_server() -> None:
         server._forkserver_alive_fd = None
         with contextlib.suppress(OSError):
             os.close(fd)
+
+
+# ----------------------------------------------------------------------------------------------- 6. genpy
+
+_GENERATED_FOLDERS: list[str] = []  # genpy's emptied folders, removed by end_process (or genpy's atexit call)
+
+
+def drop_generated_modules(path_before: list[str]) -> None:
+    """After genpy imported a generated decoder module: delete the files of every ``genpy_*`` folder that joined
+    ``sys.path`` since it was ``path_before``, and take those folders off ``sys.path`` (see 6. above)."""
+    import shutil
+
+    known = set(path_before)
+    for entry in [e for e in sys.path if e not in known and os.path.basename(e).startswith("genpy_")]:
+        with contextlib.suppress(OSError):
+            for name in os.listdir(entry):
+                item = os.path.join(entry, name)
+                if os.path.isdir(item) and not os.path.islink(item):
+                    shutil.rmtree(item, ignore_errors=True)
+                else:
+                    os.unlink(item)
+        with contextlib.suppress(ValueError):
+            sys.path.remove(entry)
+        _GENERATED_FOLDERS.append(entry)
+
+
+def remove_generated_folders() -> None:
+    """Remove genpy's emptied folders now, for a process that ends without running ``atexit`` (``end_process``,
+    a pytest-xdist worker)."""
+    while _GENERATED_FOLDERS:
+        with contextlib.suppress(OSError):
+            os.rmdir(_GENERATED_FOLDERS.pop())

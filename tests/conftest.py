@@ -272,9 +272,10 @@ def pytest_unconfigure(config):
     mapped, and its C++ statics, destroyed after the interpreter is finalized, can abort the process at exit
     ("corrupted double-linked list") after every test passed. See orchestrator.internals.
     """
-    from orchestrator.internals import fmus_were_loaded
+    from orchestrator.internals import fmus_were_loaded, remove_generated_folders
 
     if fmus_were_loaded() and _EXIT_STATUS:
+        remove_generated_folders()  # genpy's folders, which its atexit call would remove
         import os
         import sys
 

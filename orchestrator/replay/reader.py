@@ -26,6 +26,7 @@ import heapq
 import io
 import json
 import math
+import sys
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +37,7 @@ from mcap.stream_reader import MAGIC_SIZE
 from mcap_ros1.decoder import DecoderFactory as Ros1DecoderFactory
 
 from ..errors import LogFormatError, RecordingError, SpacecosimError
+from ..internals import drop_generated_modules
 from ..logformat import (
     CONNECTIONS_METADATA,
     EVENTS_METADATA,
@@ -364,8 +366,15 @@ def _decoder(channel: Channel, schema: Schema | None, table: Sequence[SignalFiel
 def _ros1_decoder(name: str, encoding: str, data: bytes) -> Callable[[bytes], Any] | None:
     """The ROS 1 decoder of a schema, generated once per schema text: mcap-ros1-support generates a Python
     module for each, in a new temporary folder that it appends to ``sys.path`` (until the process exits), so
-    generating it at every ``open_log`` made every later import slower (ten thousand opens: seconds each)."""
-    return Ros1DecoderFactory().decoder_for(FMU_MESSAGE_ENCODING, Schema(id=0, data=data, encoding=encoding, name=name))
+    generating it at every ``open_log`` made every later import slower (ten thousand opens: seconds each). The
+    folder's files are deleted and the folder taken off ``sys.path`` once the module is imported
+    (``internals.drop_generated_modules``: genpy would leave them behind in a process ending with ``os._exit``)."""
+    path_before = list(sys.path)
+    try:
+        return Ros1DecoderFactory().decoder_for(FMU_MESSAGE_ENCODING,
+                                                Schema(id=0, data=data, encoding=encoding, name=name))
+    finally:
+        drop_generated_modules(path_before)
 
 
 def _undecodable(topic: str, why: str) -> Callable[[bytes], dict[str, Any]]:

@@ -9,6 +9,9 @@ from __future__ import annotations
 import ctypes
 import multiprocessing
 import multiprocessing.spawn
+import os
+import subprocess
+import sys
 import textwrap
 import tomllib
 from importlib import metadata
@@ -126,3 +129,32 @@ def test_a_fork_server_child_holds_the_servers_liveness_pipe_and_forget_closes_i
     """, timeout_s=120, env={"PYTHONPATH": f"{tmp_path}:{REPO_ROOT}"})
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "(True, True, None)"
+
+
+def test_reading_a_log_leaves_no_generated_decoder_module_behind_however_the_process_ends(oscillator, tmp_path):
+    """genpy (mcap-ros1-support) writes each ROS 1 decoder as a module into a new ``genpy_*`` temporary folder
+    and removes it only at exit through ``atexit``: a process that ended with ``os._exit`` (after loading an FMU:
+    ``end_process``) left one folder per schema behind. Both ways of ending now leave none, and say nothing."""
+    logs = tmp_path / "logs"
+    read = """
+        import sys
+        from orchestrator import internals
+        from orchestrator.replay.reader import open_log
+        log = open_log(LOG)
+        print(sum(1 for _ in log.messages()), [p for p in sys.path if "genpy_" in p])
+        internals.end_process(0)  # os._exit after an FMU was loaded here, else sys.exit (atexit runs)
+    """
+    runs = {"os._exit": "from orchestrator.execution import run_scenario\n"  # loads the FMUs in this process
+                        "from orchestrator.scenario import load_scenario\n"
+                        f"LOG = run_scenario(load_scenario({str(oscillator(stop=0.05))!r}), "
+                        f"output_dir={str(logs)!r}).log_path\n",
+            "sys.exit": f"import glob\nLOG = glob.glob({str(logs / '*.mcap')!r})[0]\n"}  # no FMU: Python's exit
+    for ending, first in runs.items():
+        folder = tmp_path / f"tmp-{ending}"
+        folder.mkdir()
+        done = subprocess.run([sys.executable, "-c", first + textwrap.dedent(read)], capture_output=True, text=True,
+                              env={**os.environ, "TMPDIR": str(folder)}, timeout=120)
+        assert done.returncode == 0 and done.stderr == "", (ending, done.stderr)
+        count, generated_on_path = done.stdout.split()
+        assert int(count) > 0 and generated_on_path == "[]", (ending, done.stdout)
+        assert [p.name for p in folder.iterdir() if p.name.startswith("genpy_")] == [], ending
