@@ -10,10 +10,15 @@ STAMP   = $(VENV)/.installed-stamp
 # (--dist loadgroup) and hands out the longest first (--no-loadscope-reorder keeps that order).
 XDIST = -n auto --dist loadgroup --no-loadscope-reorder
 
+# The install: uv (from PyPI, by pip) installs the same versions as pip from the same index in well under half
+# pip's time (docs/benchmarks.md, "Test suite"), bytecode compiled as pip does; pip itself where uv cannot be had.
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	if $(BIN)/python -m pip install --quiet 'uv>=0.5' 2>/dev/null; then \
+		$(BIN)/uv pip install --quiet --python $(BIN)/python --compile-bytecode -e '.[dev]'; \
+	else \
+		$(BIN)/python -m pip install --quiet --upgrade pip && $(BIN)/python -m pip install --quiet -e '.[dev]'; \
+	fi
 	touch $(STAMP)
 
 build: $(STAMP)

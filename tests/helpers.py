@@ -83,3 +83,27 @@ def read_log_messages(path: Path) -> list[tuple[str, int, dict]]:
                 values = {name: getattr(decoded, name) for name in decoded.__slots__}
             found.append((channel.topic, message.log_time, values))
     return found
+
+
+UV = REPO_ROOT / ".venv" / "bin" / "uv"  # the project's installer where `make` could install it (Makefile)
+
+
+def make_venv(interpreter: str | Path, venv: Path, requirements: list[str], *, env: dict[str, str] | None = None,
+              timeout_s: float = 900) -> subprocess.CompletedProcess:
+    """A fresh virtual environment of ``interpreter`` at ``venv``, with pip in it and ``requirements`` installed:
+    by uv where the project's venv has it (a few seconds; the same environment, pip included: ``uv venv
+    --seed``), else by ``python -m venv`` and pip (ensurepip alone takes 4–5 s). What the tests that use it check
+    is the environment, not the installer: what they run there (``pythonfmu deploy``, a worker) is unchanged.
+    Returns the failing step's process, or the last one's."""
+    python = str(venv / "bin" / "python")
+    if UV.exists():
+        steps = [[str(UV), "venv", "--quiet", "--seed", "--clear", "--python", str(interpreter), str(venv)],
+                 [str(UV), "pip", "install", "--quiet", "--python", python, *requirements]]
+    else:
+        steps = [[str(interpreter), "-m", "venv", "--clear", str(venv)],
+                 [python, "-m", "pip", "install", "--quiet", *requirements]]
+    for command in steps:
+        done = subprocess.run(command, capture_output=True, text=True, env=env, timeout=timeout_s)
+        if done.returncode != 0:
+            break
+    return done

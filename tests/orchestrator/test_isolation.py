@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import REPO_ROOT, read_log_messages, run_cli
+from helpers import REPO_ROOT, make_venv, read_log_messages, run_cli
 from mcap.reader import make_reader
 
 from orchestrator.errors import FmuError, FmuProcessError, RunFailed, ScenarioError
@@ -328,11 +328,7 @@ def other_python() -> Path:
         python = venv / "bin" / "python"
         ready = venv / ".ready"
         if not ready.exists():
-            made = subprocess.run([str(interpreter), "-m", "venv", "--clear", str(venv)], capture_output=True)
-            installed = made.returncode == 0 and subprocess.run(
-                [str(python), "-m", "pip", "install", "-q", "fmpy>=0.3.20,<0.4", "pythonfmu>=0.7,<0.8"],
-                capture_output=True, timeout=600).returncode == 0
-            if not installed:
+            if make_venv(interpreter, venv, ["fmpy>=0.3.20,<0.4", "pythonfmu>=0.7,<0.8"]).returncode != 0:
                 continue
             ready.touch()
         return python

@@ -18,10 +18,11 @@ from importlib import metadata
 from pathlib import Path
 
 import pytest
-from helpers import REPO_ROOT
+from helpers import REPO_ROOT, make_venv
 from test_fmpy import STANDALONE
 
-from orchestrator.build import REQUIREMENTS_ENTRY, builtin_sources, project_dependencies, requirements
+from orchestrator.build import REQUIREMENTS_ENTRY, builtin_sources, project_dependencies
+from orchestrator.packaging import requirements
 
 VERSIONS = ("3.10", "3.11", "3.12", "3.13")
 # A user's environment: none of this venv's Python variables, Python's default of writing bytecode caches on
@@ -129,16 +130,13 @@ def test_fmus_deploy_into_a_fresh_environment_and_run_there_as_here(version, pyt
         pytest.skip(f"Python {version} is below spacecosim's requires-python >= 3.11 (docs/other-tools.md: what "
                     "happens there)")
     venv = tmp_path / "venv"
-    made = subprocess.run([python, "-m", "venv", str(venv)], capture_output=True, text=True, env=CLEAN_ENV,
-                          timeout=300)
-    if made.returncode != 0:
-        pytest.skip(f"{python} cannot make a virtual environment: {made.stdout.strip()[-300:]}")
     host = venv / "bin" / "python"
     # the host tools only: pythonfmu (for `pythonfmu deploy`) and fmpy (the host), at the project's versions
     tools = [f"pythonfmu=={metadata.version('pythonfmu')}", f"fmpy=={metadata.version('fmpy')}"]
-    done = subprocess.run([str(host), "-m", "pip", "install", "--quiet", *tools], capture_output=True, text=True,
-                          env=CLEAN_ENV, timeout=900)
-    assert done.returncode == 0, done.stderr[-3000:]
+    made = make_venv(python, venv, tools, env=CLEAN_ENV)
+    if not host.exists():
+        pytest.skip(f"{python} cannot make a virtual environment: {(made.stdout + made.stderr).strip()[-300:]}")
+    assert made.returncode == 0, made.stderr[-3000:]
     # fmpy brings numpy; helio also needs pyerfa and lamberthub: before deploying, it cannot start
     before = simulate(venv / "bin" / "fmpy", built_fmu("helio"), "helio", tmp_path / "before.csv", "--debug-logging")
     said = before.stdout + before.stderr  # the FMU names what is missing and how to install it (spacecosim_fmukit.host)
