@@ -243,8 +243,8 @@ def run_in_child(task: CaseTask, should_stop: Callable[[], bool] = lambda: False
     """
     if should_stop():
         return CaseOutcome(Status.PENDING, "not started: the sweep was interrupted")
-    started = time.perf_counter()
-    process, receiver = _start(task)
+    process, receiver = _start(task)  # the first start of a process also starts its fork server (seconds)
+    started = time.perf_counter()  # the case's own time: --case-timeout counts from here (docs/sweeps.md)
 
     def wall_s() -> float:
         return time.perf_counter() - started

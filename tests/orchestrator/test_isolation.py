@@ -678,21 +678,22 @@ def _table(path: Path) -> dict[str, dict[str, str]]:
 
 @pytest.mark.slow
 def test_a_case_over_its_case_timeout_is_stopped_with_a_finished_log_and_the_sweep_goes_on(tmp_path, linear_fmu):
-    """The limit is generous (10 s) for the case that does not hang: it includes the fork server's start."""
+    """The limit (5 s) is generous for the case that does not hang (its FMU's worker starts, 100 steps: under a
+    second); it counts from the case's own start, not the fork server's (docs/sweeps.md)."""
     scenario, cases = _sweep_files(tmp_path, linear_fmu, "case,lin.fail_hang_at_s\nhangs,0.5\nfine,-1\n")
-    done = run_cli("sweep", scenario, "--cases", cases, "-o", tmp_path / "out", "--case-timeout", "10", "-q",
+    done = run_cli("sweep", scenario, "--cases", cases, "-o", tmp_path / "out", "--case-timeout", "5", "-q",
                    timeout_s=120)
     assert done.returncode == 1, done.stderr
     rows = _table(tmp_path / "out" / "results.csv")
     assert rows["fine"]["status"] == "completed" and float(rows["fine"]["lin.y"]) == 1.0
     assert rows["hangs"]["status"] == "timed out"
-    assert rows["hangs"]["error"] == ("exceeded --case-timeout 10 s and finished its log: interrupted by the user "
+    assert rows["hangs"]["error"] == ("exceeded --case-timeout 5 s and finished its log: interrupted by the user "
                                       "at t = 0.4 s")
-    assert "timed out hangs: exceeded --case-timeout 10 s" in done.stdout
+    assert "timed out hangs: exceeded --case-timeout 5 s" in done.stdout
     messages = _finished_log(rows["hangs"]["log"])
     assert _times(messages, "/lin") == COMPLETED_TIMES
-    rerun = run_cli("sweep", scenario, "--cases", cases, "-o", tmp_path / "out", "--case-timeout", "10", "-q",
-                    timeout_s=120)
+    rerun = run_cli("sweep", scenario, "--cases", cases, "-o", tmp_path / "out", "--case-timeout", "1", "-q",
+                    timeout_s=120)  # only the case that hangs runs again
     assert "1 already done, 1 run" in rerun.stdout  # a timed-out case is not finished: resume runs it again
 
 

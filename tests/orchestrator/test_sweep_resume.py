@@ -106,12 +106,12 @@ def records(folder: Path) -> dict[str, dict]:
 GRID = ("--grid", "p.a_per_s=-1,-2")
 
 
-def interrupted_then_resumed(tmp_path: Path, path: Path, marker: Path, *engine: str, timeout_s: float = 12) -> Path:
+def interrupted_then_resumed(tmp_path: Path, path: Path, marker: Path, *engine: str, timeout_s: float = 6) -> Path:
     """A sweep whose two cases time out after their checkpoints, then the same sweep resumed; its folder."""
     out = tmp_path / "out"
     args = ("sweep", str(path), *GRID, "--checkpoint-every", "0.1", "-o", str(out), *engine)
-    # 6 s: the fork server's and the case's start and the fast steps to t = 0.3 s take 1-2 s on two busy cores
-    # (2.5 s was too short there); the slow steps after it would take 14 s
+    # 6 s: the case's start (its FMU's worker) and the fast steps to t = 0.3 s take 1-2 s on two busy cores; the
+    # limit counts from the case's start, not its fork server's; the slow steps after it would take 14 s
     first = run_cli(*args, "--case-timeout", str(timeout_s))
     assert first.returncode == 1, first.stderr
     assert [r["status"] for r in read_table(out / "results.csv")] == ["timed out"] * 2
@@ -153,16 +153,12 @@ def test_timed_out_cases_continue_from_their_checkpoints_and_equal_the_uninterru
     assert "2 already done, 0 run" in again.stdout  # a resumed case that finished is done
 
 
-def test_resume_on_a_dask_cluster(tmp_path, pause_fmu):
-    from distributed import LocalCluster
-
+def test_resume_on_a_dask_cluster(tmp_path, pause_fmu, dask_cluster):
     path, marker = scenario(tmp_path, pause_fmu)
-    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
-        engine = ("--scheduler", cluster.scheduler_address)
-        # a Dask worker starts a case later than the fork server (its imports): more time to reach 0.3 s
-        out = interrupted_then_resumed(tmp_path, path, marker, *engine, timeout_s=15)
-        reference = tmp_path / "whole"
-        whole = run_cli("sweep", str(path), *GRID, "-o", str(reference), *engine)
+    engine = ("--scheduler", dask_cluster)
+    out = interrupted_then_resumed(tmp_path, path, marker, *engine)
+    reference = tmp_path / "whole"
+    whole = run_cli("sweep", str(path), *GRID, "-o", str(reference), *engine)
     assert whole.returncode == 0, whole.stderr
     assert_same_as_uninterrupted(out, reference)
 
