@@ -101,6 +101,17 @@ def run_summary(shared_result, tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def dask_cluster():
+    """The scheduler address of one real Dask ``LocalCluster`` (2 worker processes, a thread each) shared by every
+    Dask test of this test process, as one cluster serves a user's sweeps in turn: a cluster's start (its worker
+    processes import distributed, each worker's sweep fork server its preload) costs seconds of CPU a test."""
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+        yield cluster.scheduler_address
+
+
+@pytest.fixture(scope="session")
 def linear_fmu(tmp_path_factory) -> Path:
     """The linear test FMU x' = a·x + b·u (tests/fixtures/fmus/sc_test_linear.py), built once per session."""
     target = tmp_path_factory.mktemp("fmus") / "lin.fmu"

@@ -205,11 +205,9 @@ def test_replay_drive_reproduces_an_fmi3_fmu_exactly(scenario, tmp_path):
 
 
 @pytest.mark.slow  # a local sweep and a Dask LocalCluster
-def test_a_sweep_with_an_fmi3_fmu_gives_each_case_the_numbers_of_its_single_run(scenario, tmp_path):
+def test_a_sweep_with_an_fmi3_fmu_gives_each_case_the_numbers_of_its_single_run(scenario, tmp_path, dask_cluster):
     """A sweep on a real Dask cluster (each case in a process of its own, its FMUs in their workers): every
     output of every case equals, to the bit, that of the same case run alone."""
-    from distributed import LocalCluster
-
     from orchestrator.sweep.results import cell
 
     path = scenario(stop=1.0, step=0.05)
@@ -220,9 +218,8 @@ def test_a_sweep_with_an_fmi3_fmu_gives_each_case_the_numbers_of_its_single_run(
     table = tmp_path / "cases.csv"
     table.write_text("case,a.a_per_s,b.b_per_s\n" + "".join(f"{name},{v['a.a_per_s']},{v['b.b_per_s']}\n"
                                                            for name, v in cases.items()))
-    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
-        done = run_cli("sweep", path, "--cases", table, "--scheduler", cluster.scheduler_address,
-                       "-o", tmp_path / "out", "-q", timeout_s=120)
+    done = run_cli("sweep", path, "--cases", table, "--scheduler", dask_cluster, "-o", tmp_path / "out", "-q",
+                   timeout_s=120)
     assert done.returncode == 0, done.stderr
     with open(tmp_path / "out" / "results.csv", newline="") as handle:
         rows = {row["case"]: row for row in csv.DictReader(handle)}

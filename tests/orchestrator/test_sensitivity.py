@@ -116,12 +116,8 @@ def test_the_seed_makes_the_draws_reproducible_and_member_k_independent_of_n():
             assert -1 <= u <= 1 and member.overrides[p.key] == p.nominal + p.nominal * (1e-12 * u)
 
 
-def test_the_ensemble_on_a_dask_cluster_gives_the_local_results(ensemble, scenario_path, tmp_path):
-    from distributed import LocalCluster
-
-    with LocalCluster(n_workers=1, processes=True, threads_per_worker=2, dashboard_address=None) as cluster:
-        on_dask = study.run_sensitivity(plan(scenario_path, tmp_path / "dask"),
-                                        DaskRunner(cluster.scheduler_address), progress=False)
+def test_the_ensemble_on_a_dask_cluster_gives_the_local_results(ensemble, scenario_path, tmp_path, dask_cluster):
+    on_dask = study.run_sensitivity(plan(scenario_path, tmp_path / "dask"), DaskRunner(dask_cluster), progress=False)
     assert on_dask.report.runner.startswith("Dask at tcp://") and on_dask.report.ran == MEMBERS
     assert [r.outputs for r in on_dask.results] == [r.outputs for r in ensemble.results]  # same seed, same bits
     assert on_dask.spreads == ensemble.spreads

@@ -127,17 +127,13 @@ def test_grid_sweep_runs_every_point_in_its_own_process(tmp_path, fmus):
     assert len(pids) == 6  # one fresh process per case
 
 
-def test_csv_sweep_local_and_on_dask_give_the_same_table(tmp_path, fmus):
-    from distributed import LocalCluster
-
+def test_csv_sweep_local_and_on_dask_give_the_same_table(tmp_path, fmus, dask_cluster):
     path = scenario(tmp_path, fmus)
     cases = tmp_path / "cases.csv"
     cases.write_text("case,lin.a_per_s,lin.x0,lin.b_per_s\nslow,-0.5,1,\nfast,-3,2,1.0\nflat,0,4,\nup,0.5,1,\n")
     local = run_cli("sweep", str(path), "--cases", str(cases), "--workers", "2", "-o", str(tmp_path / "local"))
     assert local.returncode == 0, local.stderr
-    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
-        dask = run_cli("sweep", str(path), "--cases", str(cases), "--scheduler", cluster.scheduler_address,
-                       "-o", str(tmp_path / "dask"))
+    dask = run_cli("sweep", str(path), "--cases", str(cases), "--scheduler", dask_cluster, "-o", str(tmp_path / "dask"))
     assert dask.returncode == 0, dask.stderr
     assert "Dask at tcp://" in dask.stdout
     local_rows, dask_rows = read_table(tmp_path / "local/results.csv"), read_table(tmp_path / "dask/results.csv")

@@ -206,13 +206,10 @@ def test_a_rerun_resumes_from_the_cache(tmp_path, decay, monkeypatch):
     assert (resumed.runs_cached, resumed.runs_run) == (5, full.runs - 5)
 
 
-def test_on_a_dask_local_cluster_it_reaches_the_closed_form(tmp_path, oscillator):
-    from distributed import LocalCluster
-
+def test_on_a_dask_local_cluster_it_reaches_the_closed_form(tmp_path, oscillator, dask_cluster):
     expected = np.linalg.solve(jacobi_map(1.0), [0.3, -0.8])
-    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=":0") as cluster:
-        result = target(oscillator, ["a.x0=-2:2", "b.x0=-2:2"], ["a.y=0.3:1e-9", "b.y=-0.8:1e-9"], record=False,
-                        output_dir=tmp_path, scheduler=cluster.scheduler_address)
+    result = target(oscillator, ["a.x0=-2:2", "b.x0=-2:2"], ["a.y=0.3:1e-9", "b.y=-0.8:1e-9"], record=False,
+                    output_dir=tmp_path, scheduler=dask_cluster)
     assert result.runner.startswith("Dask") and result.runs_run == result.runs
     assert result.status == TargetStatus.CONVERGED
     assert [result.values["a.x0"], result.values["b.x0"]] == pytest.approx(expected, abs=1e-8)
@@ -225,15 +222,20 @@ TABLE1 = REPO_ROOT / "scenarios" / "table1.csv"
 TABLE1_CASE = REPO_ROOT / "scenarios" / "table1_case.toml"
 PAYLOAD_OFFSET_KM = 4.0  # docs/tether.md, "The tolerances the tests hold": EA payload release altitude within 4 km
 PRINT_HALF_UNIT = 0.00005  # the eccentricities are printed to 4 decimals: ±half a unit of the last
+# The altitude the targeter must hit, within: an eighth of the 4 km the model is held to (dh/de about 13 km per
+# 0.001, so 0.5 km is 0.00004 in e, against the test's allowance of about 0.00035). The scan is the bracket's two
+# ends (±20 %, hundreds of km off the goal), so that every root comes from Brent's method with its secant slope:
+# 36 runs instead of 40 at 0.01 km with a scan of 3
+ALTITUDE_TOLERANCE_KM = 0.5
 
 
-@pytest.mark.slow  # 9 rows × 4–5 tether runs (about 40 runs of 0.3–0.8 s on 2 cores; more on a loaded machine)
+@pytest.mark.slow  # 9 rows × 3–5 tether runs (36 runs of 0.3–1.6 s on 2 cores; more on a loaded machine)
 def test_table1_ea_rows_recover_the_printed_eccentricity(tmp_path):
     """Given the row's tether length and reel-out true anomaly, the eccentricity that releases the payload at
     the row's altitude. The model reproduces the printed altitudes within 4 km at the printed eccentricities
     (docs/tether.md), so the eccentricity that hits the altitude exactly lies within 4 km / |dh/de| of the
-    printed one, plus the print's rounding; dh/de is the secant across the root's bracket (about 13 km per
-    0.001)."""
+    printed one, plus the print's rounding and the targeter's own tolerance on the altitude; dh/de is the secant
+    across the root's bracket (about 13 km per 0.001)."""
     rows = [r for r in csv.DictReader(TABLE1.open()) if r["scheme"] == "EA"]
     resolver = BuildingResolver()
     problems = []
@@ -247,14 +249,15 @@ def test_table1_ea_rows_recover_the_printed_eccentricity(tmp_path):
                      # and the FMU in the case's own process (a fresh one): cheaper runs, the same numbers
                      "simulation.step": 60.0, "simulation.isolation": "none"}
         problems.append(make_problem(TABLE1_CASE, {"tether.start_eccentricity": (0.8 * e, 1.2 * e)},
-                                     {"tether.payload_release_altitude_km": (float(row["payload_altitude_km"]), 0.01)},
-                                     overrides=overrides, options=TargetOptions(scan_points=3), name=f"row{row['row']}",
+                                     {"tether.payload_release_altitude_km": (float(row["payload_altitude_km"]),
+                                                                              ALTITUDE_TOLERANCE_KM)},
+                                     overrides=overrides, options=TargetOptions(scan_points=2), name=f"row{row['row']}",
                                      resolve=resolver))
     results = target_many(problems, output_dir=tmp_path, workers=2, record=False)
     for row, result in zip(rows, results, strict=True):
         assert result.status == TargetStatus.CONVERGED, f"row {row['row']}: {result.message}"
         (root,) = result.roots
-        tolerance = PAYLOAD_OFFSET_KM / abs(root.slope) + PRINT_HALF_UNIT
+        tolerance = (PAYLOAD_OFFSET_KM + ALTITUDE_TOLERANCE_KM) / abs(root.slope) + PRINT_HALF_UNIT
         found = result.values["tether.start_eccentricity"]
         assert abs(found - float(row["start_eccentricity"])) <= tolerance, (row["row"], found, tolerance)
 
