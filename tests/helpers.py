@@ -43,11 +43,22 @@ _run_then_exit()
 
 
 def run_python(code: str, *, timeout_s: float = 600, cwd: Path | None = None,
-               env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+               env: dict[str, str] | None = None, warm: bool = False) -> subprocess.CompletedProcess:
     """Run ``code`` in a fresh interpreter of this venv; returns the completed process (text output). The
-    interpreter ends with ``os._exit`` once the code has run (see ``_RUNNER``)."""
+    interpreter ends with ``os._exit`` once the code has run (see ``_RUNNER``).
+
+    ``warm=True``: in a process forked from the warm server instead (tests/warm_cli.py: fmpy, numpy, scipy and
+    the built-in FMUs' libraries imported, no FMU ever loaded, no physics package): for code that drives built
+    FMUs and does not depend on what a fresh interpreter has or has not imported."""
+    env = {**os.environ, **(env or {})}
+    if warm:
+        import warm_cli
+
+        done = warm_cli.run_python(textwrap.dedent(code), timeout_s=timeout_s, cwd=cwd or REPO_ROOT, env=env)
+        if done is not None:
+            return done
     return subprocess.run([sys.executable, "-c", _RUNNER, textwrap.dedent(code)], capture_output=True, text=True,
-                          timeout=timeout_s, cwd=cwd or REPO_ROOT, env={**os.environ, **(env or {})})
+                          timeout=timeout_s, cwd=cwd or REPO_ROOT, env=env)
 
 
 def run_cli(*args: str, timeout_s: float = 600, cwd: Path | None = None,

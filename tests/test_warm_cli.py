@@ -29,3 +29,20 @@ def test_a_server_started_from_a_thread_that_ends_serves_the_next_call():
         assert cli._server is server and server.poll() is None  # the same server, alive
     finally:
         cli.close()
+
+
+def test_warm_python_code_runs_as_in_a_fresh_interpreter(tmp_path):
+    """``run_python(code, warm=True)`` gives what ``python -c code`` gives: its output, exit status, traceback,
+    working directory, environment, ``sys.argv`` and ``sys.path[0]`` (the independent reference: the same code
+    in a fresh interpreter)."""
+    from helpers import run_python
+
+    codes = ["import os, sys; print(sys.argv, repr(sys.path[0]), os.getcwd(), os.environ['PROBE'])",
+             "import sys; print('out'); print('err', file=sys.stderr); sys.exit(3)",
+             "raise SystemExit('a message')",
+             "1 / 0"]
+    for code in codes:
+        warm, fresh = (run_python(code, cwd=tmp_path, env={"PROBE": "x"}, warm=w) for w in (True, False))
+        assert warm.args[1] == "-c" and warm.args != fresh.args  # forked from the server, not a fresh process
+        assert (warm.returncode, warm.stdout) == (fresh.returncode, fresh.stdout), code
+        assert warm.stderr.splitlines()[-1:] == fresh.stderr.splitlines()[-1:], code

@@ -10,6 +10,10 @@ them), the caller's environment and working directory, ``sys.argv`` and ``sys.pa
 then ``orchestrator/__main__.py`` run as ``__main__``. Its exit status is the command's, it ends with
 ``os._exit`` (``helpers._RUNNER`` says why), and its FMUs run in it or in its own workers, never in pytest.
 
+``run_python`` does the same for ``python -c CODE`` (``helpers.run_python(..., warm=True)``: the tests that drive
+built FMUs through fmpy in a process of their own, where a fresh interpreter would only import the same libraries
+again).
+
 ``SPACECOSIM_TEST_FRESH_CLI=1`` turns this off: every call starts a fresh interpreter (``subprocess.run``).
 """
 
@@ -56,11 +60,11 @@ def serve(sock: socket.socket, parent_pid: int) -> None:
             return
         if not data:
             return
-        args, cwd, env = pickle.loads(data)
+        kind, args, cwd, env = pickle.loads(data)
         pid = os.fork()
         if pid == 0:  # pragma: no cover - runs in the child
             sock.close()
-            _become_the_command(args, cwd, env, *fds)
+            _become_the_command(kind, args, cwd, env, *fds)
         for fd in fds:
             os.close(fd)
         sock.send(pickle.dumps(("pid", pid)))
@@ -68,8 +72,10 @@ def serve(sock: socket.socket, parent_pid: int) -> None:
         sock.send(pickle.dumps(("exit", os.waitstatus_to_exitcode(status))))
 
 
-def _become_the_command(args: list[str], cwd: str, env: dict[str, str], out_fd: int, err_fd: int) -> None:
-    """In the forked child: ``python -m orchestrator ARGS`` from here on; never returns."""
+def _become_the_command(kind: str, args: list[str], cwd: str, env: dict[str, str], out_fd: int, err_fd: int
+                        ) -> None:
+    """In the forked child: ``python -m orchestrator ARGS`` (kind "cli") or ``python -c ARGS[0]`` (kind
+    "python") from here on; never returns."""
     import runpy
 
     status = 1
@@ -83,11 +89,16 @@ def _become_the_command(args: list[str], cwd: str, env: dict[str, str], out_fd: 
         os.chdir(cwd)
         os.environ.clear()
         os.environ.update(env)
-        main = runpy._get_module_details("orchestrator.__main__")[1].origin  # what -m puts in sys.argv[0]
-        sys.argv = [main, *args]
-        sys.path[0] = os.getcwd()  # -m puts the working directory first
         status = 0
-        runpy.run_module("orchestrator", run_name="__main__", alter_sys=True)
+        if kind == "python":
+            sys.argv = ["-c"]
+            sys.path[0] = ""  # -c puts the empty string (the working directory) first
+            exec(compile(args[0], "<string>", "exec"), sys.modules["__main__"].__dict__)
+        else:
+            main = runpy._get_module_details("orchestrator.__main__")[1].origin  # what -m puts in sys.argv[0]
+            sys.argv = [main, *args]
+            sys.path[0] = os.getcwd()  # -m puts the working directory first
+            runpy.run_module("orchestrator", run_name="__main__", alter_sys=True)
     except SystemExit as stop:
         if stop.code is None or isinstance(stop.code, int):
             status = stop.code or 0
@@ -162,21 +173,23 @@ class WarmCli:
         self._sock = mine
         return mine
 
-    def run(self, args: list[str], *, timeout_s: float | None, cwd: Path, env: dict[str, str]
+    def run(self, args: list[str], *, timeout_s: float | None, cwd: Path, env: dict[str, str], kind: str = "cli"
             ) -> subprocess.CompletedProcess:
-        """``subprocess.run([python, -m, orchestrator, *args], capture_output=True, text=True, ...)``, forked."""
+        """``subprocess.run([python, -m, orchestrator, *args], capture_output=True, text=True, ...)``, forked (kind
+        "python": ``[python, -c, args[0]]``)."""
         with self._lock:
             sock = self._start()
             out_r, out_w = os.pipe()
             err_r, err_w = os.pipe()
             try:
-                socket.send_fds(sock, [pickle.dumps((args, str(cwd), env))], [out_w, err_w])
+                socket.send_fds(sock, [pickle.dumps((kind, args, str(cwd), env))], [out_w, err_w])
             finally:
                 os.close(out_w)
                 os.close(err_w)
-            return self._collect(sock, args, out_r, err_r, timeout_s)
+            command = [sys.executable, *(("-c", *args) if kind == "python" else ("-m", "orchestrator", *args))]
+            return self._collect(sock, command, out_r, err_r, timeout_s)
 
-    def _collect(self, sock, args, out_r, err_r, timeout_s) -> subprocess.CompletedProcess:
+    def _collect(self, sock, command, out_r, err_r, timeout_s) -> subprocess.CompletedProcess:
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
         chunks: dict[int, list[bytes]] = {out_r: [], err_r: []}
         pid = code = None
@@ -187,8 +200,7 @@ class WarmCli:
             while len(selector.get_map()) > 1 or code is None:
                 wait = None if deadline is None else deadline - time.monotonic()
                 if wait is not None and wait <= 0:
-                    raise subprocess.TimeoutExpired([sys.executable, "-m", "orchestrator", *args], timeout_s,
-                                                    _text(chunks[out_r]), _text(chunks[err_r]))
+                    raise subprocess.TimeoutExpired(command, timeout_s, _text(chunks[out_r]), _text(chunks[err_r]))
                 for key, _ in selector.select(wait):
                     if key.fd == sock.fileno():
                         kind, value = pickle.loads(sock.recv(MAX_MESSAGE) or pickle.dumps(("gone", None)))
@@ -213,8 +225,7 @@ class WarmCli:
             selector.close()
             os.close(out_r)
             os.close(err_r)
-        return subprocess.CompletedProcess([sys.executable, "-m", "orchestrator", *args], code,
-                                           _text(chunks[out_r]), _text(chunks[err_r]))
+        return subprocess.CompletedProcess(command, code, _text(chunks[out_r]), _text(chunks[err_r]))
 
     def _kill_and_reap(self, sock, pid) -> None:
         """Kill the child and read the server's answers about it, so that the next call starts in step; a
@@ -268,3 +279,13 @@ def run_cli(args: list[str], *, timeout_s: float | None, cwd: Path, env: dict[st
         return subprocess.run([sys.executable, "-m", "orchestrator", *args], capture_output=True, text=True,
                               timeout=timeout_s, cwd=cwd, env=env)
     return _WARM.run(args, timeout_s=timeout_s, cwd=cwd, env=env)
+
+
+def run_python(code: str, *, timeout_s: float | None, cwd: Path, env: dict[str, str]
+               ) -> subprocess.CompletedProcess | None:
+    """``python -c CODE`` with the caller's environment, forked from the warm server (ending with ``os._exit``
+    once the code ran, as ``helpers.run_python``'s fresh interpreter does), or ``None`` where a fresh interpreter
+    is needed (``SPACECOSIM_TEST_FRESH_CLI=1``, or variables read at load time that differ)."""
+    if os.environ.get("SPACECOSIM_TEST_FRESH_CLI") == "1" or _loaded_differently(env):
+        return None
+    return _WARM.run([code], timeout_s=timeout_s, cwd=cwd, env=env, kind="python")

@@ -239,11 +239,11 @@ def test_fmi3_state_set_back_and_deserialized_in_a_fresh_process_continue_bit_fo
     argv = f"import sys; sys.argv = ['state', {json.dumps(case)!r}]\n"
     reference_script = COMMON3 + fmi2_state.REFERENCE.removeprefix(fmi2_state.COMMON)
     fresh_script = COMMON3 + fmi2_state.FRESH.removeprefix(fmi2_state.COMMON)
-    done = run_python(argv + reference_script, timeout_s=600)
+    done = run_python(argv + reference_script, timeout_s=600, warm=True)
     assert done.returncode == 0, done.stderr[-3000:]
     reference = json.loads(done.stdout.strip().splitlines()[-1])
     rows, n = reference["rows"], case["n"]
-    done = run_python(argv + fresh_script, timeout_s=600)
+    done = run_python(argv + fresh_script, timeout_s=600, warm=True)
     assert done.returncode == 0, done.stderr[-3000:]
     continued = json.loads(done.stdout.strip().splitlines()[-1])["continued"]
     for k in case["snapshots"]:

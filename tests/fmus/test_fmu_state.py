@@ -159,11 +159,11 @@ def _differences(expected: list[dict], got: list[dict]) -> list[str]:
 def test_state_set_back_and_deserialized_in_a_fresh_process_continue_bit_for_bit(name, built_fmu, tmp_path):
     case = {**CASES[name], "fmu": str(built_fmu(name)), "dir": str(tmp_path)}
     argv = f"import sys; sys.argv = ['state', {json.dumps(case)!r}]\n"
-    done = run_python(argv + REFERENCE, timeout_s=600)
+    done = run_python(argv + REFERENCE, timeout_s=600, warm=True)
     assert done.returncode == 0, done.stderr[-3000:]
     reference = json.loads(done.stdout.strip().splitlines()[-1])
     rows, n = reference["rows"], case["n"]
-    done = run_python(argv + FRESH, timeout_s=600)
+    done = run_python(argv + FRESH, timeout_s=600, warm=True)
     assert done.returncode == 0, done.stderr[-3000:]
     continued = json.loads(done.stdout.strip().splitlines()[-1])["continued"]
     for k in case["snapshots"]:

@@ -40,7 +40,7 @@ else:
 def run_fmu(run_python, path, params, stop_s, debug=False):
     """Simulate the FMU in a fresh interpreter; the last stdout line is JSON, the rest is the FMU log."""
     args = json.dumps([str(path), params, stop_s, STEP_S, OUTPUTS, debug])
-    done = run_python(f"ARGS = {args!r}\n" + RUN, timeout_s=300)
+    done = run_python(f"ARGS = {args!r}\n" + RUN, timeout_s=300, warm=True)
     assert done.returncode == 0, done.stderr
     lines = done.stdout.strip().splitlines()
     return {**json.loads(lines[-1]), "log": "\n".join(lines[:-1]) + done.stderr}

@@ -78,7 +78,7 @@ print(json.dumps({"problems": [str(p) for p in problems], "names": outputs + fla
 def fmu_run(built_fmu):
     path = built_fmu("radiation")
     done = run_python(f"import sys; sys.argv = ['driver', {str(path)!r}, {EPOCH!r}, '{STEP_S}', '{DAYS}', "
-                      f"'{ONSET_DAY}']\n" + DRIVER, timeout_s=120)
+                      f"'{ONSET_DAY}']\n" + DRIVER, timeout_s=120, warm=True)
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout.strip().splitlines()[-1])
     result["log"] = "\n".join(done.stdout.strip().splitlines()[:-1]) + done.stderr  # all but the JSON line

@@ -39,7 +39,7 @@ print(json.dumps(result))
 
 def run_fmu(run_python, path, start, stop_s, steps, outputs=OUTPUTS):
     args = json.dumps([str(path), start, stop_s, steps, outputs])
-    done = run_python(RUN.format(args=args), timeout_s=300)
+    done = run_python(RUN.format(args=args), timeout_s=300, warm=True)
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -126,7 +126,7 @@ try:
 except Exception as exc:
     print("FAILED", type(exc).__name__)
 """
-    done = run_python(code, timeout_s=120)
+    done = run_python(code, timeout_s=120, warm=True)
     assert "FAILED" in done.stdout
     assert "parameter payload_mass_kg = -1.0: must be a finite number > 0" in done.stdout + done.stderr
 
@@ -148,6 +148,6 @@ try:
 except Exception as exc:
     print("FAILED", type(exc).__name__)
 """
-    done = run_python(code, timeout_s=120)
+    done = run_python(code, timeout_s=120, warm=True)
     assert "FAILED" in done.stdout
     assert expected in done.stdout + done.stderr

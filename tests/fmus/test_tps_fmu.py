@@ -63,7 +63,7 @@ print(json.dumps({{"problems": problems, "rows": rows}}))
 @pytest.fixture(scope="module")
 def driven(built_fmu):
     path = built_fmu("tps")
-    done = run_python(DRIVER.format(path=str(path), dt=DT, steps=STEPS), timeout_s=300)
+    done = run_python(DRIVER.format(path=str(path), dt=DT, steps=STEPS), timeout_s=300, warm=True)
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -120,6 +120,6 @@ try:
 except Exception as exc:
     print("FAILED", type(exc).__name__)
 """
-    done = run_python(code, timeout_s=120)
+    done = run_python(code, timeout_s=120, warm=True)
     assert "FAILED" in done.stdout
     assert expected in done.stdout + done.stderr
