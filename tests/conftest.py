@@ -107,7 +107,8 @@ def dask_cluster():
     processes import distributed, each worker's sweep fork server its preload) costs seconds of CPU a test."""
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+    # dashboard_address=None is the default port (8787), which two test processes' clusters would both take
+    with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=":0") as cluster:
         yield cluster.scheduler_address
 
 
