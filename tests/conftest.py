@@ -100,11 +100,11 @@ def run_summary(shared_result, tmp_path_factory):
     return run
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture
 def dask_cluster():
-    """The scheduler address of one real Dask ``LocalCluster`` (2 worker processes, a thread each) shared by every
-    Dask test of this test process, as one cluster serves a user's sweeps in turn: a cluster's start (its worker
-    processes import distributed, each worker's sweep fork server its preload) costs seconds of CPU a test."""
+    """The scheduler address of a real Dask ``LocalCluster`` (2 worker processes, a thread each) for one test,
+    closed after it. Not one for the whole session: an idle cluster's scheduler, nannies and workers take 14 % of
+    a core (2.8 s of CPU in 20 s measured), 80 s of CPU over a suite that kept two."""
     from distributed import LocalCluster
 
     # dashboard_address=None is the default port (8787), which two test processes' clusters would both take
