@@ -20,7 +20,6 @@ import contextlib
 import errno
 import fcntl
 import io
-import logging
 import os
 import stat
 from collections.abc import Callable
@@ -85,6 +84,7 @@ class LogFile(io.RawIOBase):
 
     def __init__(self, path: Path, fd: int, on_failure: Callable[[LogWriteError], None] | None = None):
         super().__init__()
+        _filter_foxglove_reports()
         self.path = path
         self.fd = fd
         self.on_failure = on_failure
@@ -174,15 +174,18 @@ class LogFile(io.RawIOBase):
             self.on_failure(self.failure)
 
 
-class _AfterFailure(logging.Filter):
-    """Drops the MCAP writer's report of each write it attempts after its file failed (the run reports the
-    failure once, ``LogFile.failure``)."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        text = record.getMessage()
-        return not (text.startswith("error logging message") and ("Io(" in text or "AfterFailure" in text))
+def _drop_after_failure(record) -> bool:
+    """A filter of the ``foxglove.log_sink_set`` logger: drops the MCAP writer's report of each write it attempts
+    after its file failed (the run reports the failure once, ``LogFile.failure``)."""
+    text = record.getMessage()
+    return not (text.startswith("error logging message") and ("Io(" in text or "AfterFailure" in text))
 
 
-_FOXGLOVE_SINKS = logging.getLogger("foxglove.log_sink_set")
-if not any(isinstance(f, _AfterFailure) for f in _FOXGLOVE_SINKS.filters):
-    _FOXGLOVE_SINKS.addFilter(_AfterFailure())
+def _filter_foxglove_reports() -> None:
+    """Install ``_drop_after_failure`` once per process, when the first log file is opened (``logging`` is not
+    imported by the commands that write no log: ``spacecosim validate``)."""
+    import logging
+
+    sinks = logging.getLogger("foxglove.log_sink_set")
+    if _drop_after_failure not in sinks.filters:
+        sinks.addFilter(_drop_after_failure)

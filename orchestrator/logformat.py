@@ -26,12 +26,19 @@ from datetime import UTC, datetime
 from typing import Any, ClassVar
 
 from .errors import LogFormatError
-from .model import NS_PER_S, Variable, unix_ns
+from .model import (  # noqa: F401 - the topics and UTC format are the log format's, kept in the model for
+    EVENTS_TOPIC,  # validation (which checks instance names against them) without this module's records
+    NS_PER_S,
+    Variable,
+    fmu_topic,
+    format_epoch,
+    reserved_topics,
+    unix_ns,
+)
 
 LOG_FORMAT = 2  # 1: times as float seconds (no ``log_format`` key); 2: integer nanoseconds
 
 # ----------------------------------------------------------------------------------------------- channels
-EVENTS_TOPIC = "/events"
 EVENTS_SCHEMA = "foxglove.Log"  # Foxglove's Log panel reads it
 SCHEMA_PREFIX = "spacecosim/"  # an FMU channel's schema: ROS-style type name "spacecosim/<fmu>"
 FMU_MESSAGE_ENCODING = "ros1"
@@ -109,27 +116,12 @@ VERSION_KEYS = ("package_version", "fmpy_version", "pythonfmu_version", "python_
                 "created_utc", "host")
 
 
-def fmu_topic(fmu: str) -> str:
-    """The topic of FMU instance ``fmu``'s channel: ``/<fmu>``."""
-    return f"/{fmu}"
-
-
 def fmu_schema_name(fmu: str) -> str:
     """The schema name of FMU instance ``fmu``'s channel: ``spacecosim/<fmu>``."""
     return f"{SCHEMA_PREFIX}{fmu}"
 
 
-def reserved_topics() -> frozenset[str]:
-    """Topics a run writes besides its FMUs' (an FMU instance may not be named after one)."""
-    return frozenset({EVENTS_TOPIC})
-
-
 # ----------------------------------------------------------------------------------------------- UTC times
-
-
-def format_epoch(epoch: datetime) -> str:
-    """An aware datetime as ISO 8601 UTC with a ``Z``: ``2010-03-01T00:00:00Z``."""
-    return epoch.astimezone(UTC).isoformat().replace("+00:00", "Z")
 
 
 def parse_utc(text: str) -> datetime:

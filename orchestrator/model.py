@@ -31,6 +31,26 @@ def unix_ns(moment: datetime) -> int:
     return (moment - UNIX_EPOCH) // timedelta(microseconds=1) * 1000
 
 
+def format_epoch(epoch: datetime) -> str:
+    """An aware datetime as ISO 8601 UTC with a ``Z``: ``2010-03-01T00:00:00Z``."""
+    return epoch.astimezone(UTC).isoformat().replace("+00:00", "Z")
+
+
+# The log's topics (docs/logs.md, orchestrator/logformat.py): an FMU instance's channel is /<instance>, beside
+# the run's own topics, which no instance may be named after.
+EVENTS_TOPIC = "/events"
+
+
+def fmu_topic(fmu: str) -> str:
+    """The topic of FMU instance ``fmu``'s channel: ``/<fmu>``."""
+    return f"/{fmu}"
+
+
+def reserved_topics() -> frozenset[str]:
+    """Topics a run writes besides its FMUs' (an FMU instance may not be named after one)."""
+    return frozenset({EVENTS_TOPIC})
+
+
 # ----------------------------------------------------------------------------------------------- vocabulary
 ALGORITHMS = ("jacobi", "gauss-seidel")  # [simulation] algorithm (orchestrator/algorithms.py)
 MAX_SCHEDULE = 100_000  # the longest common period of step multiples the algorithms schedule [macro steps]

@@ -26,7 +26,6 @@ from typing import Any
 from .archives import ArchiveError
 from .compose import COMMAND_LINE, Composed, apply_overrides
 from .errors import BuildError, Problem, ScenarioError, SpacecosimError, show
-from .logformat import fmu_topic, format_epoch, reserved_topics
 from .model import (
     ALGORITHMS,
     DEFAULT_EVENT_TOLERANCE_NS,
@@ -55,6 +54,9 @@ from .model import (
     Value,
     Variable,
     effective_isolation,
+    fmu_topic,
+    format_epoch,
+    reserved_topics,
     schedule_period,
     unix_ns,
 )
