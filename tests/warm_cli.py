@@ -111,24 +111,10 @@ def _become_the_command(kind: str, args: list[str], cwd: str, env: dict[str, str
         traceback.print_exc()
         status = 1
     finally:
-        _run_exit_handlers()
         for stream in (sys.stdout, sys.stderr):
             with contextlib.suppress(BaseException):  # the exit status is what is left to give
                 stream.flush()
         os._exit(status)
-
-
-def _run_exit_handlers() -> None:
-    """What the interpreter's own exit runs first (``atexit``: multiprocessing's temporary folders, genpy's
-    modules, Dask's clients), as the command's own process would at its end: ``sys.exit`` where it loaded no
-    FMU (``internals.end_process``). Where it loaded one, it would end with ``os._exit`` and run none."""
-    import atexit
-
-    from orchestrator import internals
-
-    if not internals.fmus_were_loaded():
-        with contextlib.suppress(BaseException):
-            atexit._run_exitfuncs()
 
 
 class _Launcher:
