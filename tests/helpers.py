@@ -82,6 +82,8 @@ def read_log_messages(path: Path) -> list[tuple[str, int, dict]]:
     from mcap.reader import make_reader
     from mcap_ros1.decoder import DecoderFactory
 
+    from orchestrator.internals import drop_generated_modules
+
     found, decoders, factory = [], {}, DecoderFactory()
     with open(path, "rb") as stream:
         for schema, channel, message in make_reader(stream).iter_messages():
@@ -89,7 +91,9 @@ def read_log_messages(path: Path) -> list[tuple[str, int, dict]]:
                 values = json.loads(message.data)
             else:
                 if channel.id not in decoders:
+                    path_before = list(sys.path)  # genpy's module folder goes, as the reader's does
                     decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
+                    drop_generated_modules(path_before)
                 decoded = decoders[channel.id](message.data)
                 values = {name: getattr(decoded, name) for name in decoded.__slots__}
             found.append((channel.topic, message.log_time, values))
