@@ -28,7 +28,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from functools import cache
 from importlib import metadata
 from pathlib import Path
@@ -78,6 +78,25 @@ def distribution_name(requirement: str) -> str:
 @cache
 def module_distributions() -> dict[str, list[str]]:
     return metadata.packages_distributions()
+
+
+def required_modules(fmus: Iterable) -> list[str]:
+    """The top-level modules of the project's dependencies that these FMU files require, sorted."""
+    wanted = {distribution_name(line) for path in fmus for line in _requirement_lines(str(path))}
+    own = {distribution_name(requirement) for requirement in project_dependencies()}
+    return sorted({module for module, dists in module_distributions().items() if not module.startswith("_")
+                   and any(distribution_name(d) in wanted & own for d in dists)})
+
+
+@cache
+def _requirement_lines(fmu: str) -> tuple[str, ...]:
+    """The requirement lines of an FMU's ``resources/requirements.txt`` (none when it has none or is unreadable)."""
+    try:
+        with zipfile.ZipFile(fmu) as archive:
+            text = archive.read(REQUIREMENTS_ENTRY).decode("utf-8", "replace")
+    except (OSError, KeyError, zipfile.BadZipFile, ValueError):
+        return ()
+    return tuple(line.strip() for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#"))
 
 
 def imported_modules(source: FmuSource) -> set[str]:

@@ -104,7 +104,7 @@ class IsolatedSlave(WorkerChannel, Slave):
         """Start the worker and ask it to load and instantiate the FMU (answered at the next call)."""
         command_read, reply_write = self._open_pipes()
         try:
-            self._worker.start(command_read, reply_write, self._memory.fd)
+            self._worker.start(command_read, reply_write, self._memory.fd, str(self.instance.model.path))
         except OSError as exc:
             self._state = "failed"
             raise FmuProcessError(self.name, self.fmi.calls["instantiate"], self.time_s,

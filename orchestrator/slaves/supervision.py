@@ -1,9 +1,12 @@
 """Process supervision of an isolated FMU: its worker process started, its output kept, its end noted.
 
 A worker of the master's own interpreter is forked from the master when that is safe (one thread, no FMU loaded
-in the master: ``fork_is_safe``): it starts in milliseconds with fmpy imported. Otherwise (another ``python``, a
-master with threads) it is a fresh interpreter running ``python -m orchestrator.slaves.worker`` with this
-repository on its ``PYTHONPATH``. What the worker prints (faulthandler's report of a crash, a traceback) goes to
+in the master: ``fork_is_safe``): it starts in milliseconds with fmpy imported. A master with threads, or one
+that loaded an FMU, has its workers forked by its fork server (orchestrator/slaves/forkserver.py), as fast after
+the server's own start. Otherwise (another ``python``, no fork server to be had) it is a fresh interpreter running
+``python -m orchestrator.slaves.worker`` with this repository on its ``PYTHONPATH``.
+
+What the worker prints (faulthandler's report of a crash, a traceback) goes to
 a file of its own, quoted in errors (``output_lines``) and otherwise copied to the master's standard error when
 the worker is closed. The worker never outlives the master (orchestrator/slaves/worker.py). The channel to the
 worker is orchestrator/slaves/channel.py's.
@@ -23,6 +26,7 @@ import time
 from pathlib import Path
 
 from .. import internals
+from .forkserver import ServedWorker, WorkerForkServer
 
 EXIT_WAIT_S = 5.0  # a worker that closed, or whose pipe ended, has this long to exit before it is killed
 OUTPUT_TAIL_LINES = 12
@@ -36,7 +40,7 @@ class WorkerProcess:
 
     def __init__(self, name: str, python: str):
         self.python = python
-        self.process: subprocess.Popen | _ForkedWorker | None = None
+        self.process: subprocess.Popen | _ForkedWorker | ServedWorker | None = None
         self.ended_how: str | None = None  # how the worker process ended, once it has
         self.scratch = Path(tempfile.mkdtemp(prefix=f"spacecosim-{name}-"))
         self._output = open(self.scratch / "worker-output.txt", "w+b")  # noqa: SIM115 (closed in close)
@@ -47,11 +51,17 @@ class WorkerProcess:
         """Its status as ``subprocess`` gives it (negative: the signal), once it ended."""
         return self.process.returncode if self.process is not None else None
 
-    def start(self, command_read: int, reply_write: int, memory_fd: int) -> None:
-        """Start the worker on the pipe ends it keeps and the shared memory; ``OSError`` when it cannot be."""
-        if self.python == sys.executable and fork_is_safe():
-            self.process = self._fork(command_read, reply_write, memory_fd)
-            return
+    def start(self, command_read: int, reply_write: int, memory_fd: int, fmu: str = "") -> None:
+        """Start the worker on the pipe ends it keeps and the shared memory (for the FMU file ``fmu``, whose
+        requirements the fork server imports first); ``OSError`` when it cannot be."""
+        if self.python == sys.executable and hasattr(os, "fork"):
+            if fork_is_safe():
+                self.process = self._fork(command_read, reply_write, memory_fd)
+                return
+            server = WorkerForkServer.of_this_process()
+            if server is not None:
+                self.process = server.spawn(command_read, reply_write, memory_fd, self._output.fileno(), fmu)
+                return
         environment = dict(os.environ)
         environment["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPOSITORY), environment.get("PYTHONPATH", "")]))
         self.process = subprocess.Popen(

@@ -18,18 +18,12 @@ The orchestrator imports no physics package here either: the modules are named b
 
 from __future__ import annotations
 
-import zipfile
-from collections.abc import Iterable
-from functools import cache
-
-from ..build import project_dependencies
 from ..model import Scenario
-from ..packaging import distribution_name, module_distributions
+from ..packaging import required_modules
 
 BASE = ("orchestrator.sweep.child", "orchestrator.execution", "fmpy", "fmpy.fmi2", "mcap.writer", "numpy",
         "pythonfmu", "pythonfmu.fmi2slave", "scipy.optimize", "threadpoolctl")
 WARM_UP = "orchestrator.sweep.warmup"
-REQUIREMENTS = "resources/requirements.txt"
 
 
 def preload(scenario: Scenario | None) -> list[str]:
@@ -37,22 +31,3 @@ def preload(scenario: Scenario | None) -> list[str]:
     extra = [] if scenario is None else required_modules(instance.model.path for instance in scenario.fmus.values())
     covered = [m for m in extra if not any(b == m or b.startswith(f"{m}.") for b in BASE)]
     return [*BASE, *covered, WARM_UP]
-
-
-def required_modules(fmus: Iterable) -> list[str]:
-    """The top-level modules of the project's dependencies that these FMU files require, sorted."""
-    wanted = {distribution_name(line) for path in fmus for line in _requirement_lines(str(path))}
-    own = {distribution_name(requirement) for requirement in project_dependencies()}
-    return sorted({module for module, dists in module_distributions().items() if not module.startswith("_")
-                   and any(distribution_name(d) in wanted & own for d in dists)})
-
-
-@cache
-def _requirement_lines(fmu: str) -> tuple[str, ...]:
-    """The requirement lines of an FMU's ``resources/requirements.txt`` (none when it has none or is unreadable)."""
-    try:
-        with zipfile.ZipFile(fmu) as archive:
-            text = archive.read(REQUIREMENTS).decode("utf-8", "replace")
-    except (OSError, KeyError, zipfile.BadZipFile, ValueError):
-        return ()
-    return tuple(line.strip() for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#"))
