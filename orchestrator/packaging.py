@@ -80,6 +80,17 @@ def module_distributions() -> dict[str, list[str]]:
     return metadata.packages_distributions()
 
 
+# The part of a required package that the FMUs import and that its top-level import leaves lazy, preloaded with
+# it: scipy's root finders (brentq, minimize), 0.7 s of CPU (``scipy.optimize`` imports ``scipy.special``)
+HEAVY_SUBMODULES = {"scipy": ("scipy.optimize",)}
+
+
+def preloaded_modules(fmus: Iterable) -> list[str]:
+    """What a fork server imports for the cases or workers of these FMU files: ``required_modules``, each
+    followed by its ``HEAVY_SUBMODULES``."""
+    return [name for module in required_modules(fmus) for name in (module, *HEAVY_SUBMODULES.get(module, ()))]
+
+
 def required_modules(fmus: Iterable) -> list[str]:
     """The top-level modules of the project's dependencies that these FMU files require, sorted."""
     wanted = {distribution_name(line) for path in fmus for line in _requirement_lines(str(path))}

@@ -10,7 +10,7 @@ Such a master starts this fork server once (``python -c '…forkserver import ma
 interpreter with one thread that never loads an FMU) and asks it for each worker over a Unix socket: the request
 carries the worker's pipe ends, shared memory and output file (``SCM_RIGHTS``), the master's working folder and
 environment at that moment, and the FMU's file. Before forking, the server imports what that FMU requires of the
-project's dependencies (``packaging.required_modules``: names only, never an FMU's own modules, which must come
+project's dependencies (``packaging.preloaded_modules``: names only, never an FMU's own modules, which must come
 from the FMU, docs/architecture.md), once; the worker then runs ``worker.serve_forked`` as a worker forked from
 the master does. The server reaps its workers and sends the master each one's exit status (as ``subprocess``
 gives it: negative for a signal), which the master reads as it would a child's (``ServedWorker``); a kill goes
@@ -48,7 +48,6 @@ MESSAGE_BYTES = 1 << 20  # the largest request: the master's environment
 # same distributions as the master's; an FMU's own modules are never imported here)
 BASE = ("orchestrator.slaves.worker", "orchestrator.slaves.fmu", "orchestrator.slaves.fmu3", "fmpy.fmi2", "fmpy.fmi3",
         "numpy", "pythonfmu.fmi2slave")
-SUBMODULES = {"scipy": ("scipy.optimize",)}  # the heavy part of a required package (the root finders: 0.7 s)
 REPOSITORY = Path(__file__).resolve().parents[2]  # the folder holding the ``orchestrator`` package
 
 
@@ -307,21 +306,20 @@ _IMPORTED_FOR: set[str] = set()  # the FMU files whose required modules were imp
 
 
 def _import_required(fmu: str) -> None:
-    """Import, once, the project's dependencies that the FMU file requires (and their heavy parts); numba's
+    """Import, once, the project's dependencies that the FMU file requires (with their heavy parts); numba's
     compilation target and cached functions are set up after it is first imported (``initialize_numba``). A
     module that fails to import is left to the worker, which reports it as it would without this server."""
     if fmu in _IMPORTED_FOR:
         return
     _IMPORTED_FOR.add(fmu)
     from .. import internals
-    from ..packaging import required_modules
+    from ..packaging import preloaded_modules
 
     had_numba = "numba" in sys.modules
     with contextlib.suppress(Exception):
-        for module in required_modules([fmu]):
-            for name in (module, *SUBMODULES.get(module, ())):
-                with contextlib.suppress(Exception):
-                    importlib.import_module(name)
+        for name in preloaded_modules([fmu]):
+            with contextlib.suppress(Exception):
+                importlib.import_module(name)
     if not had_numba and "numba" in sys.modules:
         with contextlib.suppress(Exception):
             internals.initialize_numba()

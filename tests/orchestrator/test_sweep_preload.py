@@ -28,8 +28,10 @@ def test_the_preload_adds_the_fmus_requirements_that_are_project_dependencies(bu
         built_fmu(name)
     modules = preload(load_scenario(REPO_ROOT / "scenarios" / "eve2010.toml"))
     assert modules[:len(BASE)] == list(BASE) and modules[-1] == WARM_UP
-    # helio declares lamberthub, pyerfa, numpy, scipy (tests/other_tools/test_deploy.py): the ones not yet preloaded
-    assert set(modules[len(BASE):-1]) == {"lamberthub", "erfa"}
+    # helio declares lamberthub, pyerfa, numpy, scipy (tests/other_tools/test_deploy.py): the ones not yet preloaded,
+    # scipy with its root finders (packaging.HEAVY_SUBMODULES)
+    assert set(modules[len(BASE):-1]) == {"lamberthub", "erfa", "scipy", "scipy.optimize"}
+    assert modules.index("scipy.optimize") == modules.index("scipy") + 1
     assert not any(m.startswith("spacecosim") or m.endswith("_fmu") for m in modules)  # never an FMU's own code
 
 
