@@ -201,7 +201,7 @@ def test_built_in_fmus_hosted_again_and_twice_in_one_master_give_the_numbers_of_
         demo, twice = {str(REPO_ROOT / "scenarios" / "rlv_release_entry.toml")!r}, {str(twice)!r}
         print(json.dumps([outputs(demo, "auto"), outputs(demo, "auto"), outputs(twice, "auto"),
                           outputs(demo, "process"), outputs(twice, "process")]))
-    """, timeout_s=300)
+    """, timeout_s=300, warm=True)
     assert done.returncode == 0, done.stderr
     first, again, both, demo_in_workers, both_in_workers = json.loads(done.stdout.splitlines()[-1])
     for hostings, _ in (first, again, both):

@@ -1,7 +1,8 @@
 """Ecos (``ecospy``, a C++ co-simulation engine with Python bindings) hosts the FMUs in the Python process
 that drives it, so every FMU of a system shares that one interpreter, as in fmpy and libcosim.
 
-Checked, in one fresh process (docs/other-tools.md, "Ecos (ecospy)"):
+Checked, in one process of its own (forked from tests/warm_cli.py's warm interpreter; docs/other-tools.md, "Ecos
+(ecospy)"):
 
 - two instances of the TPS FMU with different nose radii in one system, run twice and then as the FMI 3.0
   build: each instance's heat load equals ``spacecosim_tps.TpsZone`` advanced on the same samples in the pytest
@@ -56,7 +57,7 @@ print(json.dumps(found))
 
 
 def ecos(code: str, *args: str) -> list:
-    done = run_python(f"import sys\nsys.argv = ['ecos', *{list(args)!r}]\n" + code, timeout_s=300)
+    done = run_python(f"import sys\nsys.argv = ['ecos', *{list(args)!r}]\n" + code, timeout_s=300, warm=True)
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(done.stdout.splitlines()[-1])
 

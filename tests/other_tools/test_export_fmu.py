@@ -42,7 +42,7 @@ def export(tmp_path: Path, scenario: Path, *overrides: str) -> tuple[Path, str]:
 
 
 def fmpy_run(tmp_path: Path, fmu: Path, stop_s: float, step_s: float, signals: list[str]) -> dict:
-    """fmpy's ``simulate_fmu`` of the container, in a fresh process: ``{"time_s": [...], signal: [...]}`` after
+    """fmpy's ``simulate_fmu`` of the container, in a process of its own: ``{"time_s": [...], signal: [...]}`` after
     every step (t = 0 left out, as ``compare.read_log`` does)."""
     out = tmp_path / "fmpy.json"
     done = run_python(f"""
@@ -55,7 +55,7 @@ def fmpy_run(tmp_path: Path, fmu: Path, stop_s: float, step_s: float, signals: l
         series.update({{s: [float(row[s]) for row in rows] for s in {signals!r}}})
         with open({str(out)!r}, "w") as file:
             json.dump(series, file)
-    """, timeout_s=300)
+    """, timeout_s=300, warm=True)
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(out.read_text())
 
@@ -128,8 +128,8 @@ def test_what_a_container_cannot_carry_is_reported(tmp_path):
 
 def fmpy_outputs(tmp_path: Path, containers: dict[str, tuple[Path, float, float]]) -> dict[str, dict]:
     """Every output fmpy's ``simulate_fmu`` gives (Real, Integer, Boolean; not String) of each container, all in one
-    fresh process (the containers' embedded FMUs load into its one interpreter): ``{key: {"time_s": [...],
-    output: [...]}}`` after every step, t = 0 left out."""
+    process of its own, forked from tests/warm_cli.py's warm interpreter (the containers' embedded FMUs load into
+    its one interpreter): ``{key: {"time_s": [...], output: [...]}}`` after every step, t = 0 left out."""
     out = tmp_path / "fmpy_all.json"
     done = run_python(f"""
         import json
@@ -143,7 +143,7 @@ def fmpy_outputs(tmp_path: Path, containers: dict[str, tuple[Path, float, float]
                                if name != "time"}})
         with open({str(out)!r}, "w") as file:
             json.dump(found, file)
-    """, timeout_s=600)
+    """, timeout_s=600, warm=True)
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(out.read_text())
 

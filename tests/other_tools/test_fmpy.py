@@ -56,7 +56,7 @@ def fmpy_ssp(tmp_path: Path, package: Path, stop: float, step: float):
         from fmpy_ssp import simulate
         import json
         json.dump(simulate({str(package)!r}, {stop!r}, {step!r}), open({str(out)!r}, "w"))
-    """, timeout_s=120)
+    """, timeout_s=120, warm=True)
     return done, (json.loads(out.read_text()) if done.returncode == 0 else None)
 
 

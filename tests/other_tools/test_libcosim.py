@@ -12,7 +12,8 @@ An FMU with a step multiple m is compared at its own communication points only: 
 records the output the FMU reached at the end of its long step (already advanced to t_k + m·dt), libcosim
 the output of its last completed step; both pass the same values to the other FMUs.
 
-Each run happens in a fresh process (pythonfmu FMUs share one interpreter per process).
+Each run happens in a process of its own (pythonfmu FMUs share one interpreter per process), forked from the warm
+interpreter of tests/warm_cli.py (no FMU loaded there).
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ def libcosim(tmp_path: Path, *args: str) -> dict:
         sys.path.insert(0, {str(RUNNER.parent)!r})
         from libcosim_run import main
         sys.exit(main())
-    """, timeout_s=120)
+    """, timeout_s=120, warm=True)
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(out.read_text())
 
