@@ -114,7 +114,21 @@ def _become_the_command(kind: str, args: list[str], cwd: str, env: dict[str, str
         for stream in (sys.stdout, sys.stderr):
             with contextlib.suppress(BaseException):  # the exit status is what is left to give
                 stream.flush()
+        _remove_multiprocessing_folder()
         os._exit(status)
+
+
+def _remove_multiprocessing_folder() -> None:
+    """The ``pymp-*`` folder that multiprocessing made for this child (its fork server's socket: a sweep's), which
+    the interpreter's exit handlers would remove and ``os._exit`` skips. Only the folder: running every exit
+    handler here changed how the sweeps' fork servers ended (a test saw a case's exit code lost)."""
+    process = sys.modules.get("multiprocessing.process")
+    folder = getattr(process, "current_process", lambda: None)()
+    folder = getattr(folder, "_config", {}).get("tempdir") if folder is not None else None
+    if folder and os.path.basename(folder).startswith("pymp-"):
+        import shutil
+
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 class _Launcher:
