@@ -55,11 +55,24 @@ def eq1_rhs(y: Sequence[float], unstretched_length_m: float, unstretched_rate_m_
             rlv_mass_kg: float, payload_mass_kg: float, tether_density_kg_per_m: float,
             stiffness_EA_N: float, damping_ratio: float = 0.0,
             mu_m3_per_s2: float = MU_EARTH_M3_PER_S2) -> NDArray[np.float64]:
-    """Time derivative of the ten states, Eq. (1) of the note with its misprints resolved.
+    """Time derivative of the ten states, Eq. (1) of the note with its misprints resolved, as an array (the
+    equations and their parameters: :func:`eq1_derivatives`, which gives the same numbers as Python floats)."""
+    return np.array(eq1_derivatives(state_floats(y), unstretched_length_m, unstretched_rate_m_per_s, rlv_mass_kg,
+                                    payload_mass_kg, tether_density_kg_per_m, stiffness_EA_N, damping_ratio,
+                                    mu_m3_per_s2))
+
+
+def eq1_derivatives(y: list[float], unstretched_length_m: float, unstretched_rate_m_per_s: float,
+                    rlv_mass_kg: float, payload_mass_kg: float, tether_density_kg_per_m: float,
+                    stiffness_EA_N: float, damping_ratio: float = 0.0,
+                    mu_m3_per_s2: float = MU_EARTH_M3_PER_S2) -> list[float]:
+    """Time derivative of the ten states, Eq. (1) of the note with its misprints resolved, as a list of Python
+    floats from a list of Python floats: the form the tether's own DOP853 integrates (no array made and read back
+    at each of its evaluations; :func:`eq1_rhs` takes any sequence and gives an array).
 
     Parameters
     ----------
-    y : sequence of float, length 10
+    y : list of float, length 10
         ``[R, Ṙ, θ, θ̇, β, β̇, η, η̇, L, L̇]`` [m, m/s, rad, rad/s, rad, rad/s, rad, rad/s, m, m/s].
     unstretched_length_m, unstretched_rate_m_per_s : float
         L0 [m] and L̇0 [m/s] from the deployment law at this time.
@@ -76,7 +89,7 @@ def eq1_rhs(y: Sequence[float], unstretched_length_m: float, unstretched_rate_m_
 
     Returns
     -------
-    ndarray, shape (10,)
+    list of float, length 10
         dy/dt.
 
     Notes
@@ -99,7 +112,7 @@ def eq1_rhs(y: Sequence[float], unstretched_length_m: float, unstretched_rate_m_
     3. The damping term's form: see :func:`damping_accel_m_per_s2`.
     4. μ_c lacks 1/M in the print: see :func:`spacecosim_tether.mass.mass_properties`.
     """
-    r, rd, _th, thd, b, bd, et, etd, length, ld = state_floats(y)
+    r, rd, _th, thd, b, bd, et, etd, length, ld = y
     l0 = unstretched_length_m
     m1, m2 = rlv_mass_kg, payload_mass_kg
     mt = tether_density_kg_per_m * l0
@@ -134,4 +147,4 @@ def eq1_rhs(y: Sequence[float], unstretched_length_m: float, unstretched_rate_m_
         ldd -= stiffness_EA_N * strain / me
         if damping_ratio != 0.0:
             ldd -= damping_accel_m_per_s2(ld, unstretched_rate_m_per_s, damping_ratio, stiffness_EA_N, me, l0)
-    return np.array((rd, rdd, thd, thdd, bd, bdd, etd, etdd, ld, ldd))
+    return [rd, rdd, thd, thdd, bd, bdd, etd, etdd, ld, ldd]

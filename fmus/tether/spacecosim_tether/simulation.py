@@ -50,7 +50,7 @@ from scipy.optimize import brentq
 from spacecosim_twobody.vectors import norm3
 
 from .dop853 import Dop853
-from .dynamics import IB, IBD, ITH, eq1_rhs, tension_N
+from .dynamics import IB, IBD, ITH, eq1_derivatives, tension_N
 from .invariants import angular_momentum_m2_per_s, specific_energy_J_per_kg
 from .orbits import KeplerFlight
 from .parameters import TetherParameters
@@ -186,16 +186,16 @@ class TetherSimulation:
         self._g_old = self._g(phase, t, self._y_old)
         self._peaks.append((t, tension_N(y[8], self._l0(phase, t)[0], p.tether_stiffness_EA_N)))
 
-    def _rhs(self, phase: int) -> Callable[[float, NDArray[np.float64]], NDArray[np.float64]]:
+    def _rhs(self, phase: int) -> Callable[[float, list[float]], list[float]]:
         """Eq. (1) with the deployment law of ``phase``, as the solver of that phase calls it."""
         p = self.params
         m1, m2, rho, ea, zeta, mu = (p.rlv_mass_kg, p.payload_mass_kg, p.tether_density_kg_per_m,
                                      p.tether_stiffness_EA_N, p.damping_ratio, p.mu_m3_per_s2)
         l0_of = self._l0
 
-        def fun(t_: float, y_: NDArray[np.float64]) -> NDArray[np.float64]:
+        def fun(t_: float, y_: list[float]) -> list[float]:
             l0, l0d = l0_of(phase, t_)
-            return eq1_rhs(y_, l0, l0d, m1, m2, rho, ea, zeta, mu)
+            return eq1_derivatives(y_, l0, l0d, m1, m2, rho, ea, zeta, mu)
 
         return fun
 
