@@ -257,3 +257,53 @@ def write_units(fmu_path: Path) -> None:
     with zipfile.ZipFile(fmu_path, "w", zipfile.ZIP_DEFLATED) as archive:
         for name, data in entries.items():
             archive.writestr(name, data)
+
+
+# ----------------------------------------------------------------------------------------------- numba's cache
+
+# Distributions the built-in FMUs require whose code numba compiles at its first call in an environment: the
+# helio FMU's lamberthub (its Izzo solver: 7 s of CPU on a 2-core machine, then 0.05 s loaded from numba's
+# on-disk cache, which spacecosim_helio.lambert turns on; docs/trajectories.md, "The `helio` FMU")
+COMPILED_BY_NUMBA = ("lamberthub",)
+WARM_UP_TIMEOUT_S = 600.0
+_WARM_UP = """
+import sys
+from fmpy import simulate_fmu
+simulate_fmu(sys.argv[1], stop_time=1.0, output_interval=1.0)
+"""
+
+
+def numba_cache_is_missing(module: str) -> bool:
+    """True when numba's on-disk cache holds nothing for the installed package ``module``: no index (``*.nbi``)
+    where numba keeps it, under ``NUMBA_CACHE_DIR`` when that is set, else beside the package's sources, or in
+    numba's user-wide folder (``~/.cache/numba``) when those are read-only. False when the package is absent."""
+    spec = importlib.util.find_spec(module)
+    if spec is None or not spec.submodule_search_locations:
+        return False
+    folders = [Path(p) for p in spec.submodule_search_locations]
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        folders = [Path(os.environ["NUMBA_CACHE_DIR"])]
+    elif not all(os.access(folder, os.W_OK) for folder in folders):
+        folders.append(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "numba")
+    return not any(next(folder.rglob("*.nbi"), None) for folder in folders if folder.is_dir())
+
+
+def warm_numba_cache(fmu: Path) -> list[str]:
+    """Run the built FMU ``fmu`` for one second in a fresh interpreter (fmpy) when it requires a package that
+    numba compiles (``COMPILED_BY_NUMBA``) and numba's cache holds nothing for it yet: its first use then
+    compiles once and writes the cache, which every later process of this environment loads (a run, each case of
+    a sweep) instead of compiling again. The packages warmed; ``BuildError`` when the run fails."""
+    wanted = {distribution_name(line) for line in _requirement_lines(str(fmu))}
+    missing = [m for m in COMPILED_BY_NUMBA if distribution_name(m) in wanted and numba_cache_is_missing(m)]
+    if not missing:
+        return []
+    try:
+        done = subprocess.run([sys.executable, "-c", _WARM_UP, str(fmu)], capture_output=True, text=True,
+                              timeout=WARM_UP_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise BuildError(f"FMU '{fmu.stem}': its first run, which fills numba's cache, took over "
+                         f"{WARM_UP_TIMEOUT_S:g} s") from None
+    if done.returncode != 0:
+        raise BuildError(f"FMU '{fmu.stem}': its first run, which fills numba's cache, failed:\n"
+                         f"{(done.stdout + done.stderr)[-2000:]}")
+    return missing

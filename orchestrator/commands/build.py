@@ -1,4 +1,5 @@
-"""``spacecosim build``: package every built-in FMU (only those whose sources changed)."""
+"""``spacecosim build``: package every built-in FMU (only those whose sources changed), and fill numba's cache for
+the helio FMU's solver once per environment (``packaging.warm_numba_cache``)."""
 
 from __future__ import annotations
 
@@ -18,8 +19,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import time
+
     from ..build import build_all
+    from ..packaging import warm_numba_cache
 
     for result in build_all(args.names or None, force=args.force, fmi=FMI_CHOICES[args.fmi]):
         print(f"{result.name:10s} {'built' if result.rebuilt else 'up to date':10s} {result.path}")
+        started = time.monotonic()
+        warmed = warm_numba_cache(result.path)  # once per environment: numba's cache for the FMU's first runs
+        if warmed:
+            print(f"{'':10s} {'warmed':10s} numba's cache for {', '.join(warmed)}, compiled once for this machine "
+                  f"({time.monotonic() - started:.1f} s)")
     return 0

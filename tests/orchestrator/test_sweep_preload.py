@@ -1,7 +1,8 @@
 """What a sweep's fork server preloads (orchestrator/sweep/preload.py) and what a built FMU carries so that a
 case process starts fast: the modules of the FMUs' declared requirements that are project dependencies (never
-an FMU's own modules), numba's compiled functions from its cache (orchestrator/sweep/warmup.py), and the FMUs'
-own modules compiled for this interpreter (orchestrator/build.py, ``write_bytecode``).
+an FMU's own modules), numba's compiled functions from its cache (orchestrator/sweep/warmup.py), which
+``spacecosim build`` fills once per environment (``packaging.warm_numba_cache``), and the FMUs' own modules
+compiled for this interpreter (orchestrator/packaging.py, ``write_bytecode``).
 
 The numba test runs in fresh interpreters (the pytest process never imports the physics' libraries).
 """
@@ -15,8 +16,9 @@ import zipfile
 
 from helpers import REPO_ROOT, run_python
 
+from orchestrator import packaging
 from orchestrator.build import REQUIREMENTS_ENTRY, FmuSource, build_fmu
-from orchestrator.packaging import write_requirements
+from orchestrator.packaging import numba_cache_is_missing, warm_numba_cache, write_requirements
 from orchestrator.scenario import load_scenario
 from orchestrator.sweep.preload import BASE, WARM_UP, preload
 
@@ -80,3 +82,39 @@ def test_a_built_fmu_carries_its_modules_compiled_for_this_interpreter(tmp_path)
     assert pyc[8:16] == importlib.util.source_hash(source)
     assert marshal.loads(pyc[16:]).co_code == compile(source, "sc_test_linear.py", "exec").co_code
     assert not any(n.startswith("resources/pythonfmu/") and n.endswith(".pyc") for n in names)
+
+
+def test_numbas_cache_counts_as_missing_until_an_index_is_beside_the_package_or_in_numba_cache_dir(tmp_path,
+                                                                                                   monkeypatch):
+    package = tmp_path / "site" / "sc_fake_compiled"
+    (package / "inner").mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    monkeypatch.syspath_prepend(str(tmp_path / "site"))
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    assert numba_cache_is_missing("sc_fake_compiled")
+    elsewhere = tmp_path / "numba-cache"
+    (elsewhere / "x").mkdir(parents=True)
+    (elsewhere / "x" / "f-1.py311.nbi").write_bytes(b"")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(elsewhere))
+    assert not numba_cache_is_missing("sc_fake_compiled")
+    monkeypatch.delenv("NUMBA_CACHE_DIR")
+    (package / "inner" / "__pycache__").mkdir()
+    (package / "inner" / "__pycache__" / "g-3.py311.nbi").write_bytes(b"")
+    assert not numba_cache_is_missing("sc_fake_compiled")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "empty"))  # numba then looks there only
+    assert numba_cache_is_missing("sc_fake_compiled")
+    monkeypatch.delenv("NUMBA_CACHE_DIR")
+    assert not numba_cache_is_missing("sc_no_such_package")  # nothing installed: nothing to warm
+
+
+def test_the_build_warms_numbas_cache_only_for_an_fmu_that_needs_it(built_fmu, linear_fmu, monkeypatch):
+    """An FMU that requires no package numba compiles is never run; the helio FMU (lamberthub) is run once, in a
+    fresh interpreter, when the cache is missing (made to look missing here: this environment's is filled, so
+    the run loads it instead of compiling for seconds), and not when it is there."""
+    helio = built_fmu("helio")
+    assert warm_numba_cache(linear_fmu) == [] and warm_numba_cache(built_fmu("radiation")) == []
+    assert warm_numba_cache(helio) == []  # filled by the suite's earlier helio runs, or by `spacecosim build`
+    monkeypatch.setattr(packaging, "numba_cache_is_missing", lambda module: module == "lamberthub")
+    assert warm_numba_cache(helio) == ["lamberthub"]
+    broken = helio.parent / "not-an-fmu.fmu"
+    assert warm_numba_cache(broken) == []  # unreadable: no requirements, nothing to warm
