@@ -85,7 +85,8 @@ class WorkerForkServer:
             self.process = subprocess.Popen(
                 [sys.executable, "-c", "from orchestrator.slaves.forkserver import main; main()", str(theirs.fileno()),
                  str(os.getpid())],
-                pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, env=environment)
+                pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL, env=environment)  # a server that fails: fresh workers instead, which say why
         except BaseException:
             mine.close()
             raise

@@ -151,3 +151,31 @@ def test_the_server_outlives_the_thread_that_started_it_and_dies_with_the_master
     master.kill()
     master.wait(timeout=30)
     _wait_until(lambda: all(_gone(pid) for pid in [server, *workers]), timeout_s=10)
+
+
+def test_without_a_fork_server_the_workers_are_fresh_interpreters_with_the_same_numbers(oscillator, tmp_path,
+                                                                                      threaded, monkeypatch,
+                                                                                      capfd):
+    """A server that cannot be started (here: its start fails at once) leaves this process without one; each
+    worker is then a fresh interpreter, as before the server, and nothing is printed."""
+    path = oscillator(stop=0.5, step=0.01)
+    served = run_scenario(load_scenario(path, {"simulation.isolation": "process"}), log_path=tmp_path / "a.mcap")
+
+    def cannot_start(self) -> None:
+        raise OSError("no fork server here")
+
+    monkeypatch.setattr(WorkerForkServer, "_current", None)
+    monkeypatch.setattr(WorkerForkServer, "__init__", cannot_start)
+    scenario = load_scenario(path, {"simulation.isolation": "process"})
+    slave = IsolatedSlave(scenario.fmus["a"])
+    try:
+        slave.instantiate()
+        slave.initialize(scenario.fmus["a"].parameters, 0.0, None)
+        assert _parent(slave.worker["pid"]) == os.getpid()  # a child of this process: a fresh interpreter
+    finally:
+        slave.shutdown()
+    fresh = run_scenario(scenario, log_path=tmp_path / "b.mcap")
+    assert fresh.outputs == served.outputs and fresh.status == served.status == "completed"
+    assert [m for t, _, m in read_log_messages(tmp_path / "a.mcap") if t != "/events"] == \
+           [m for t, _, m in read_log_messages(tmp_path / "b.mcap") if t != "/events"]
+    assert capfd.readouterr().err == ""
