@@ -40,6 +40,8 @@ import time
 from pathlib import Path
 from typing import ClassVar, NoReturn
 
+from ..processes import PolledProcess
+
 READY_TIMEOUT_S = 120.0  # the server's own start (its imports), on a loaded machine
 SPAWN_TIMEOUT_S = 300.0  # one worker's fork, after the imports its FMU requires (lamberthub and numba: seconds)
 PARENT_CHECK_S = 1.0  # how often the server checks that the master is still its parent
@@ -183,14 +185,13 @@ class WorkerForkServer:
             self.process.wait()
 
 
-class ServedWorker:
-    """What the supervision needs of ``subprocess.Popen`` for a worker of the fork server: pid, poll, wait,
-    kill, returncode."""
+class ServedWorker(PolledProcess):
+    """What the supervision needs of ``subprocess.Popen`` for a worker of the fork server (its exit status comes
+    from the server; a pause waits on the server's socket)."""
 
     def __init__(self, server: WorkerForkServer, pid: int):
+        super().__init__(pid)
         self.server = server
-        self.pid = pid
-        self.returncode: int | None = None
 
     def poll(self) -> int | None:
         if self.returncode is None:
@@ -198,15 +199,8 @@ class ServedWorker:
             self.returncode = self.server.exit_status(self.pid)
         return self.returncode
 
-    def wait(self, timeout: float | None = None) -> int:
-        end = None if timeout is None else time.monotonic() + timeout
-        pause = 0.0005
-        while self.poll() is None:
-            if end is not None and time.monotonic() >= end:
-                raise subprocess.TimeoutExpired("worker", timeout)
-            self.server.pump(pause if end is None else min(pause, max(0.0, end - time.monotonic())))
-            pause = min(pause * 2, 0.05)
-        return self.returncode
+    def pause(self, seconds: float) -> None:
+        self.server.pump(seconds)
 
     def kill(self) -> None:
         if self.poll() is None:

@@ -22,10 +22,10 @@ import subprocess
 import sys
 import tempfile
 import threading
-import time
 from pathlib import Path
 
 from .. import internals
+from ..processes import PolledProcess
 from .forkserver import ServedWorker, WorkerForkServer
 
 EXIT_WAIT_S = 5.0  # a worker that closed, or whose pipe ended, has this long to exit before it is killed
@@ -140,28 +140,14 @@ def fork_is_safe() -> bool:
     return hasattr(os, "fork") and threading.active_count() == 1 and not internals.fmus_were_loaded()
 
 
-class _ForkedWorker:
-    """What the supervision needs of ``subprocess.Popen`` for a forked worker: pid, wait, kill, returncode."""
-
-    def __init__(self, pid: int):
-        self.pid = pid
-        self.returncode: int | None = None
+class _ForkedWorker(PolledProcess):
+    """What the supervision needs of ``subprocess.Popen`` for a worker forked from here: its own child."""
 
     def poll(self) -> int | None:
         if self.returncode is None:
             pid, status = os.waitpid(self.pid, os.WNOHANG)
             if pid:
                 self.returncode = os.waitstatus_to_exitcode(status)
-        return self.returncode
-
-    def wait(self, timeout: float | None = None) -> int:
-        end = None if timeout is None else time.monotonic() + timeout
-        pause = 0.0005
-        while self.poll() is None:
-            if end is not None and time.monotonic() >= end:
-                raise subprocess.TimeoutExpired("worker", timeout)
-            time.sleep(pause)
-            pause = min(pause * 2, 0.05)
         return self.returncode
 
     def kill(self) -> None:
