@@ -227,6 +227,7 @@ def test_the_ring_log_is_a_runs_log(tmp_path):
         assert len(log.arrays("a.y")) == 2001 and log.arrays("a.y")["a.y"][-1] == x_a
 
 
+@pytest.mark.slow  # a 10⁶-message log written, then read in a fresh process: 4–5 s
 def test_memory_of_a_million_message_log(tmp_path):
     """Two mock slaves at 1 ms for 500 s: 10⁶ messages (37 MB of MCAP; written as a run writes them:
     ``write_ring_log``). Reading one signal in a fresh process raises its peak resident memory (VmHWM, over
@@ -265,6 +266,7 @@ def test_memory_of_a_million_message_log(tmp_path):
     assert read["peak_mb"] < MEMORY_BOUND_MB
 
 
+@pytest.mark.slow  # docs/demo.ipynb run in a fresh Jupyter kernel: 6–8 s
 def test_demo_notebook_executes(tmp_path):
     """docs/demo.ipynb runs from top to bottom in a fresh Jupyter kernel (nbclient), as a reader would run it."""
     import nbformat

@@ -128,6 +128,7 @@ def test_bulk_reading_equals_reading_message_by_message(log, cut, data):
                     np.testing.assert_array_equal(np.array(ours[key][1]), np.array(values))
 
 
+@pytest.mark.slow  # the full demo's log read both ways: 5–7 s
 def test_the_demo_log_reads_the_same_in_bulk(tmp_path):
     """The demo (scenarios/rlv_release_entry.toml, to 19 800 s as in docs/demo.ipynb): every signal."""
     log_path = tmp_path / "demo.mcap"

@@ -180,6 +180,7 @@ to = "radiation_again.solar_distance_au"
 """  # a second TPS and radiation (its FMI 3.0 build) on the demo's tether, with the demo's own keys
 
 
+@pytest.mark.slow  # three runs to 600 s in one master, the same three with the FMUs in workers: 4–6 s
 def test_built_in_fmus_hosted_again_and_twice_in_one_master_give_the_numbers_of_workers(tmp_path):
     """One process (the Python API): a run of the demo's FMUs up to 600 s, the same run again (every FMU loaded,
     freed and loaded again in the master), and a scenario with two instances of each built-in FMU in the master

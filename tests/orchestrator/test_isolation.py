@@ -710,6 +710,7 @@ def test_a_case_whose_fmu_process_dies_is_retried_once_and_recorded_as_died(tmp_
     assert rows["fine"]["status"] == "completed"
 
 
+@pytest.mark.slow  # a sweep process, its case hanging, then SIGTERM: 2–3 s
 def test_sigterm_to_a_sweep_interrupts_a_hanging_case_which_finishes_its_log(tmp_path, linear_fmu):
     scenario, cases = _sweep_files(tmp_path, linear_fmu, "case,lin.fail_hang_at_s\nhangs,0.5\n")
     sweep = subprocess.Popen([sys.executable, "-m", "orchestrator", "sweep", str(scenario), "--cases", str(cases),

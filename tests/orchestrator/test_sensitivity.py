@@ -116,6 +116,7 @@ def test_the_seed_makes_the_draws_reproducible_and_member_k_independent_of_n():
             assert -1 <= u <= 1 and member.overrides[p.key] == p.nominal + p.nominal * (1e-12 * u)
 
 
+@pytest.mark.slow  # a Dask LocalCluster started and stopped: 3–5 s
 def test_the_ensemble_on_a_dask_cluster_gives_the_local_results(ensemble, scenario_path, tmp_path, dask_cluster):
     on_dask = study.run_sensitivity(plan(scenario_path, tmp_path / "dask"), DaskRunner(dask_cluster), progress=False)
     assert on_dask.report.runner.startswith("Dask at tcp://") and on_dask.report.ran == MEMBERS

@@ -81,7 +81,8 @@ def hanging(tag: str, isolation: str) -> bool:
     return len(tagged(tag)) >= (5 if isolation == "process" else 4)
 
 
-@pytest.mark.parametrize("isolation", ["process", pytest.param("none", marks=pytest.mark.slow)])
+@pytest.mark.slow  # a sweep process killed with its case hanging; "none" waits for the 10 s watchdog
+@pytest.mark.parametrize("isolation", ["process", "none"])
 def test_a_killed_sweep_leaves_no_process_behind(tmp_path, linear_fmu, isolation):
     """isolation "process": the case gets SIGTERM when the fork server ends, stops its run at once (the FMU's
     worker is killed) and finishes its log. "none": the hanging FMU holds the case's own thread, so a watchdog
@@ -108,6 +109,7 @@ def test_a_killed_sweep_leaves_no_process_behind(tmp_path, linear_fmu, isolation
         assert events[-1].startswith("interrupted by the user at t = ")  # a finished log
 
 
+@pytest.mark.slow  # a sweep started from a shell, its case hanging, then SIGINT: 2–3 s
 def test_sigint_stops_a_sweep_started_as_a_background_job(tmp_path, linear_fmu):
     probe = subprocess.run(["sh", "-c", "grep SigIgn /proc/self/status & wait"], capture_output=True, text=True)
     assert int(probe.stdout.split()[1], 16) & (1 << (signal.SIGINT - 1))  # a background job starts so

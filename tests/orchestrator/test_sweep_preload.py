@@ -14,6 +14,7 @@ import marshal
 import sys
 import zipfile
 
+import pytest
 from helpers import REPO_ROOT, run_python
 
 from orchestrator import packaging
@@ -50,6 +51,7 @@ def test_a_foreign_requirement_is_not_preloaded(tmp_path, linear_fmu):
     assert preload(None) == [*BASE, WARM_UP]
 
 
+@pytest.mark.slow  # two fresh interpreters importing lamberthub and numba: 3–4 s
 def test_the_fork_servers_warm_up_loads_numbas_cached_functions_without_compiling():
     """A first interpreter calls lamberthub's Izzo solver with caching on (numba compiles it the first time on a
     machine and writes its cache); a second one, after ``initialize_numba``, has it compiled before any call."""

@@ -206,6 +206,7 @@ def test_a_rerun_resumes_from_the_cache(tmp_path, decay, monkeypatch):
     assert (resumed.runs_cached, resumed.runs_run) == (5, full.runs - 5)
 
 
+@pytest.mark.slow  # a Dask LocalCluster started and stopped: 2–4 s
 def test_on_a_dask_local_cluster_it_reaches_the_closed_form(tmp_path, oscillator, dask_cluster):
     expected = np.linalg.solve(jacobi_map(1.0), [0.3, -0.8])
     result = target(oscillator, ["a.x0=-2:2", "b.x0=-2:2"], ["a.y=0.3:1e-9", "b.y=-0.8:1e-9"], record=False,
