@@ -15,6 +15,8 @@ import signal
 import subprocess
 import time
 
+from .paths import REPO_ROOT
+
 PR_SET_PDEATHSIG = 1
 
 
@@ -27,6 +29,14 @@ def die_with_parent(signum: int = signal.SIGKILL, parent_pid: int | None = None)
         return
     if parent_pid is not None and os.getppid() != parent_pid:
         os._exit(3)
+
+
+def interpreter_environment() -> dict[str, str]:
+    """This process's environment with the repository (the folder holding ``orchestrator``) first on
+    ``PYTHONPATH``: what a fresh interpreter started from here needs to import the orchestrator."""
+    environment = dict(os.environ)
+    environment["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO_ROOT), environment.get("PYTHONPATH", "")]))
+    return environment
 
 
 class PolledProcess:

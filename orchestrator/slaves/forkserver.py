@@ -37,10 +37,9 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 from typing import ClassVar, NoReturn
 
-from ..processes import PolledProcess
+from ..processes import PolledProcess, interpreter_environment
 
 READY_TIMEOUT_S = 120.0  # the server's own start (its imports), on a loaded machine
 SPAWN_TIMEOUT_S = 300.0  # one worker's fork, after the imports its FMU requires (lamberthub and numba: seconds)
@@ -50,7 +49,6 @@ MESSAGE_BYTES = 1 << 20  # the largest request: the master's environment
 # same distributions as the master's; an FMU's own modules are never imported here)
 BASE = ("orchestrator.slaves.worker", "orchestrator.slaves.fmu", "orchestrator.slaves.fmu3", "fmpy.fmi2", "fmpy.fmi3",
         "numpy", "pythonfmu.fmi2slave")
-REPOSITORY = Path(__file__).resolve().parents[2]  # the folder holding the ``orchestrator`` package
 
 
 class WorkerForkServer:
@@ -81,14 +79,13 @@ class WorkerForkServer:
         self._running: set[int] = set()
         self._ended: dict[int, int] = {}  # worker pid -> exit status (negative: the signal)
         mine, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
-        environment = dict(os.environ)
-        environment["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPOSITORY), environment.get("PYTHONPATH", "")]))
         try:
             self.process = subprocess.Popen(
                 [sys.executable, "-c", "from orchestrator.slaves.forkserver import main; main()", str(theirs.fileno()),
                  str(os.getpid())],
                 pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL, env=environment)  # a server that fails: fresh workers instead, which say why
+                stderr=subprocess.DEVNULL,  # a server that fails leaves fresh workers, which say why
+                env=interpreter_environment())
         except BaseException:
             mine.close()
             raise

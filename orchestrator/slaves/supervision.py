@@ -25,12 +25,12 @@ import threading
 from pathlib import Path
 
 from .. import internals
-from ..processes import PolledProcess
+from ..paths import REPO_ROOT
+from ..processes import PolledProcess, interpreter_environment
 from .forkserver import ServedWorker, WorkerForkServer
 
 EXIT_WAIT_S = 5.0  # a worker that closed, or whose pipe ended, has this long to exit before it is killed
 OUTPUT_TAIL_LINES = 12
-REPOSITORY = Path(__file__).resolve().parents[2]  # the folder holding the ``orchestrator`` package
 
 
 class WorkerProcess:
@@ -62,13 +62,11 @@ class WorkerProcess:
             if server is not None:
                 self.process = server.spawn(command_read, reply_write, memory_fd, self._output.fileno(), fmu)
                 return
-        environment = dict(os.environ)
-        environment["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPOSITORY), environment.get("PYTHONPATH", "")]))
         self.process = subprocess.Popen(
             [self.python, "-m", "orchestrator.slaves.worker", str(command_read), str(reply_write), str(memory_fd),
              str(os.getpid())],
             pass_fds=(command_read, reply_write, memory_fd), stdin=subprocess.DEVNULL,
-            stdout=self._output, stderr=subprocess.STDOUT, env=environment)
+            stdout=self._output, stderr=subprocess.STDOUT, env=interpreter_environment())
 
     def _fork(self, command_read: int, reply_write: int, memory_fd: int) -> _ForkedWorker:
         """The worker as a child forked from this process (see ``fork_is_safe``)."""
@@ -136,7 +134,8 @@ def fork_is_safe() -> bool:
     """A worker of the master's own interpreter is forked from the master (it starts in milliseconds, with
     fmpy imported) when that is safe: only one thread (a fork copies the calling thread alone, and a lock
     another one holds would stay locked in the child) and no FMU loaded here yet (its embedded state would be
-    copied too). Otherwise it is started as a fresh interpreter (``python -m orchestrator.slaves.worker``)."""
+    copied too). Otherwise the fork server forks it (orchestrator/slaves/forkserver.py), or it is started as a
+    fresh interpreter (``python -m orchestrator.slaves.worker``) where there is none."""
     return hasattr(os, "fork") and threading.active_count() == 1 and not internals.fmus_were_loaded()
 
 
@@ -168,7 +167,7 @@ def _quoted_output(text: str) -> list[str]:
             continue
         in_traceback = False
         line = line.strip()
-        if (line and str(REPOSITORY / "orchestrator") not in line and "<frozen " not in line
+        if (line and str(REPO_ROOT / "orchestrator") not in line and "<frozen " not in line
                 and not line.startswith(("Current thread ", "Thread 0x", "Extension modules:"))):
             quoted.append(line)
     return quoted
