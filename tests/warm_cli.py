@@ -122,9 +122,8 @@ def _remove_multiprocessing_folder() -> None:
     """The ``pymp-*`` folder that multiprocessing made for this child (its fork server's socket: a sweep's), which
     the interpreter's exit handlers would remove and ``os._exit`` skips. Only the folder: running every exit
     handler here changed how the sweeps' fork servers ended (a test saw a case's exit code lost)."""
-    process = sys.modules.get("multiprocessing.process")
-    folder = getattr(process, "current_process", lambda: None)()
-    folder = getattr(folder, "_config", {}).get("tempdir") if folder is not None else None
+    process = sys.modules.get("multiprocessing.process")  # not imported: multiprocessing made no folder
+    folder = process.current_process()._config.get("tempdir") if process is not None else None
     if folder and os.path.basename(folder).startswith("pymp-"):
         import shutil
 
