@@ -18,6 +18,7 @@ the process-wide logger callback, ``fmi2SetupExperiment``, and ``fmi2Discard`` f
 from __future__ import annotations
 
 import ctypes
+import os
 import shutil
 import struct
 import tempfile
@@ -239,7 +240,9 @@ class FmiSlave(Slave):
                     getattr(self._fmu, self.fmi.calls["close"])(component)
         finally:
             self._closed()
-            shutil.rmtree(self._unzip_dir, ignore_errors=True)
+            kept = _kept_folders()
+            if kept is None or self._unzip_dir not in kept.folders.values():
+                shutil.rmtree(self._unzip_dir, ignore_errors=True)
 
     def _closed(self) -> None:
         """What a version releases besides the instance (FMI 2.0: its entry in the process-wide logger)."""
@@ -360,7 +363,52 @@ class _SavedState:
         self.fmu, self.time_s, self.phase = fmu, time_s, phase
 
 
+class _KeptFolders:
+    """The FMUs' extracted folders a reused sweep case process keeps from case to case
+    (``keep_extracted_fmus``), by FMU file (its device, inode, size and modification time) and instance name:
+    the next case of the same FMUs loads them from the same folder, so it extracts nothing, finds its modules
+    already imported from there and maps no new copy of the FMU's library."""
+
+    def __init__(self, root: Path, owner_pid: int):
+        self.root, self.owner_pid, self.folders = root, owner_pid, {}
+
+    def folder(self, instance: FmuInstance, call: str) -> Path:
+        stat = os.stat(instance.model.path)
+        key = (instance.name, stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns)
+        found = self.folders.get(key)
+        if found is None or not found.is_dir():
+            found = self.folders[key] = unpack_fresh(instance, self.root, call)
+        return found
+
+
+_kept: _KeptFolders | None = None
+
+
+def keep_extracted_fmus(root: Path | None) -> None:
+    """From now on this process (not the processes it forks) extracts each FMU once, into a folder under
+    ``root``, and keeps it when the instance is freed (orchestrator/sweep/child.py: a case process that runs
+    case after case of the same built-in FMUs); ``None`` stops keeping them. The caller removes ``root``."""
+    global _kept
+    _kept = None if root is None else _KeptFolders(Path(root), os.getpid())
+
+
+def _kept_folders() -> _KeptFolders | None:
+    return _kept if _kept is not None and _kept.owner_pid == os.getpid() else None
+
+
 def unpack(instance: FmuInstance, root: Path | None, call: str) -> Path:
+    """The FMU's files for a new instance: the folder this process keeps for it (``keep_extracted_fmus``),
+    else a fresh one (``unpack_fresh``)."""
+    kept = _kept_folders()
+    if kept is not None:
+        try:
+            return kept.folder(instance, call)
+        except OSError:  # the FMU file is gone: the fresh extraction says so
+            pass
+    return unpack_fresh(instance, root, call)
+
+
+def unpack_fresh(instance: FmuInstance, root: Path | None, call: str) -> Path:
     """The FMU's files, extracted into a fresh folder under ``root`` (the system's temporary folder when None),
     every member checked (orchestrator/archives.py); a damaged or unsafe archive, or a folder that cannot be
     written, is an ``FmuError`` of ``call`` naming the FMU (nothing extracted is left)."""

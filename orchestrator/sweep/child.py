@@ -1,14 +1,24 @@
-"""The case process: every case runs in a fresh process, forked from a preloaded fork server.
+"""The case process: cases run in processes forked from a preloaded fork server, reused from case to case where
+nothing of a case can stay behind in them.
 
-pythonfmu FMUs run inside the host's interpreter and share its ``sys.modules`` (docs/architecture.md), so a
-process that has loaded one FMU is never reused for another case. Starting a fresh interpreter per case costs
-about 0.2 s of imports; instead, a ``multiprocessing`` *forkserver* (one per sweep process or Dask worker)
-imports the heavy modules once (orchestrator/sweep/preload.py: fmpy, mcap, numpy, pythonfmu's runtime, the
-libraries the sweep's FMUs require, numba's compilation target — never an FMU's own modules) and forks a child
-per case, which starts in a few milliseconds with those modules ready. The server itself never loads an FMU,
-so every child starts clean. Its preload is chosen for the first case it serves (one server per process).
+pythonfmu FMUs run inside the host's interpreter and share its ``sys.modules`` (docs/architecture.md). Starting a
+fresh interpreter per case costs about 0.2 s of imports; instead, a ``multiprocessing`` *forkserver* (one per
+sweep process or Dask worker) imports the heavy modules once (orchestrator/sweep/preload.py: fmpy, mcap, numpy,
+pythonfmu's runtime, the libraries the sweep's FMUs require, numba's compilation target — never an FMU's own
+modules) and forks the case processes, which start in a few milliseconds with those modules ready. The server
+itself never loads an FMU, so every case process starts clean. Its preload is chosen for the first case it
+serves (one server per process).
 
-``run_in_child`` starts one case process, waits for its result and reports a process that died without one
+A case process that ran a case well runs the next one of the same FMU files (``_fmu_files``: path, inode, size,
+modification time) when every FMU it hosted itself is a built-in one (``reusable``): those are re-entrant
+(orchestrator/hosting.py), and the process keeps their extracted folders (``slaves.fmu.keep_extracted_fmus``),
+so the next case neither extracts an FMU, nor imports its modules, nor maps its library again: a case's set-up
+falls from about 0.13 s to 0.02 s (docs/benchmarks.md). A case that ended otherwise (failed, interrupted, timed
+out), or one that hosted a foreign FMU in the process (``isolation = "none"`` on an FMU given by path), leaves
+its process, which ends; the next case gets a fresh one. An idle case process ends when its parent closes its
+pipe (the runner's ``close``: ``end_idle_case_processes``), or after ``IDLE_EXIT_S`` without a case.
+
+``run_in_child`` hands one case to a case process, waits for its result and reports a process that died without one
 (segfault, ``os._exit``, out of memory) as a ``CaseOutcome`` with status ``died``, as it does a case whose FMU's worker
 process died (``isolation = "process"``: the case itself survives and finishes its log). A case that exceeds
 its ``timeout_s`` (``--case-timeout``) is interrupted (it finishes its log) and killed if it does not end
@@ -22,11 +32,12 @@ fork server) ends, which it does when the sweep process ends, however it ends (`
 
 from __future__ import annotations
 
-import contextlib
 import multiprocessing
 import multiprocessing.spawn
 import os
+import shutil
 import signal
+import tempfile
 import threading
 import time
 import traceback
@@ -44,6 +55,8 @@ from .preload import preload
 POLL_S = 0.25  # how often a waiting parent checks whether to stop
 INTERRUPT_GRACE_S = 30.0  # after an interrupt, how long a case may take to finish its log before it is killed
 TIMEOUT_GRACE_S = 10.0  # after its --case-timeout, how long a case may take to finish its log before it is killed
+IDLE_EXIT_S = 30.0  # a case process waiting for another case that long without one ends
+MAX_IDLE = 64  # case processes of one process kept waiting for another case at most (the rest end)
 
 _context = None
 
@@ -163,28 +176,64 @@ def run_checkpointed(task: CaseTask, resumed: CaseOutcome):
     return run_scenario(task.scenario, log_path=log, checkpoint_every_ns=task.checkpoint_every_ns, overwrite=True)
 
 
-def case_process_main(conn: Connection, task: CaseTask) -> None:
-    """Entry point of a case process: run the case, send the result, exit.
+def case_process_main(conn: Connection, task: CaseTask, kept: str) -> None:
+    """Entry point of a case process: run the case, send the result; then, while the process may be reused
+    (``reusable``), wait for the next case on ``conn`` and run it, until the parent closes ``conn`` or
+    ``IDLE_EXIT_S`` passes without one. The FMUs it hosts are extracted into ``kept`` (created by the parent,
+    which removes it when the process has ended, however it ended).
 
     It ends with the sweep, however the sweep ends: it lets go of the fork server (which then ends with the
     sweep process: ``internals.forget_fork_server``) and gets SIGTERM when the server ends, which interrupts
     its run (the log is finished, a hanging isolated FMU's worker killed); a case whose FMUs run in its own
     process, where a hanging FMU never lets the run see the interrupt, is killed ``TIMEOUT_GRACE_S`` later
     by a watchdog thread."""
+    from ..slaves.fmu import keep_extracted_fmus
+
     os.setpgid(0, 0)
     parent = os.getppid()
     internals.forget_fork_server()
     die_with_parent(signal.SIGTERM, parent)
     signal.signal(signal.SIGINT, _interrupt_once)
     signal.signal(signal.SIGTERM, _interrupt_once)
-    if _hosts_fmus(task.scenario):
-        _kill_after_parent(parent, TIMEOUT_GRACE_S)
+    keep_extracted_fmus(Path(kept))
+    watched = False
     try:
-        result = run_case(task)
-        with contextlib.suppress(OSError):  # the sweep has gone: nobody to tell
-            conn.send(result)
+        while task is not None:
+            if not watched and _hosts_fmus(task.scenario):
+                _kill_after_parent(parent, TIMEOUT_GRACE_S)
+                watched = True
+            result = run_case(task)
+            again = result.status.ok and reusable(task.scenario)
+            try:
+                conn.send((result, again))
+            except OSError:  # the sweep has gone: nobody to tell
+                break
+            task = _next_task(conn) if again else None
+    except KeyboardInterrupt:  # an interrupt between two cases: nothing is running
+        pass
     finally:
         conn.close()
+        shutil.rmtree(kept, ignore_errors=True)
+
+
+def _next_task(conn: Connection) -> CaseTask | None:
+    """The next case sent on ``conn``; None when the parent has closed it or sent none for ``IDLE_EXIT_S``."""
+    try:
+        if not conn.poll(IDLE_EXIT_S):
+            return None
+        return conn.recv()
+    except (EOFError, OSError):
+        return None
+
+
+def reusable(scenario: Scenario) -> bool:
+    """True when a process that ran a case of ``scenario`` may run another: every FMU it hosted itself is one
+    of the project's built-in FMUs, which are re-entrant (orchestrator/hosting.py; docs/architecture.md,
+    "FMUs"). A foreign FMU hosted in the case's process may leave modules, state or a library behind; an FMU in
+    a worker leaves nothing in it."""
+    from ..hosting import scenario_hosting
+
+    return all(h.in_worker or h.builtin is not None for h in scenario_hosting(scenario).values())
 
 
 def _hosts_fmus(scenario: Scenario) -> bool:
@@ -208,14 +257,91 @@ def _kill_after_parent(parent: int, grace_s: float) -> None:
 # ----------------------------------------------------------------------------------------------- in the parent
 
 
-def _start(task: CaseTask) -> tuple[multiprocessing.Process, Connection]:
+@dataclass
+class _CaseProcess:
+    """A case process, seen from its parent: the process, the parent's end of its pipe, and what it may run
+    again (``fmus``: ``_fmu_files`` of the cases it ran) and the folder of the FMUs it extracted (``kept``)."""
+
+    process: multiprocessing.Process
+    conn: Connection
+    fmus: tuple
+    kept: str
+
+
+_idle: list[_CaseProcess] = []  # case processes of this process waiting for another case
+_idle_lock = threading.Lock()
+
+
+def _fmu_files(scenario: Scenario) -> tuple:
+    """Which FMU files a case loads, each by path, device, inode, size and modification time: a process is
+    reused only for cases of the very same files (a rebuilt FMU gets a fresh process)."""
+    files = []
+    for instance in scenario.fmus.values():
+        try:
+            stat = os.stat(instance.model.path)
+        except OSError:
+            return (object(),)  # equal to nothing: such a case gets a process of its own
+        files.append((str(instance.model.path), stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns))
+    return tuple(sorted(files))
+
+
+def _start(task: CaseTask) -> _CaseProcess:
+    """An idle case process that ran cases of the same FMU files, given ``task``; else a new one."""
+    fmus = _fmu_files(task.scenario)
+    while True:
+        with _idle_lock:
+            found = next((p for p in _idle if p.fmus == fmus), None)
+            if found is None:
+                break
+            _idle.remove(found)
+        try:
+            found.conn.send(task)
+            return found
+        except OSError:  # it has ended meanwhile (IDLE_EXIT_S, its parent gone): another
+            _end(found)
     ctx = context(task.scenario)
-    receiver, sender = ctx.Pipe(duplex=False)
-    process = ctx.Process(target=case_process_main, args=(sender, task), name=f"case {task.case_id}", daemon=True)
-    with internals.starting_child_process():
-        process.start()
-    sender.close()  # the child holds the only writing end: its exit shows as EOF here
-    return process, receiver
+    receiver, sender = ctx.Pipe(duplex=True)
+    kept = tempfile.mkdtemp(prefix="spacecosim-case-")
+    process = ctx.Process(target=case_process_main, args=(sender, task, kept), name=f"case {task.case_id}",
+                          daemon=True)
+    try:
+        with internals.starting_child_process():
+            process.start()
+    except BaseException:
+        shutil.rmtree(kept, ignore_errors=True)
+        raise
+    finally:
+        sender.close()  # the child holds the only other end: its exit shows as EOF here
+    return _CaseProcess(process, receiver, fmus, kept)
+
+
+def _end(case_process: _CaseProcess) -> None:
+    """Close the pipe (an idle process then exits), reap the process, killing it if it does not end, and remove
+    the FMUs it extracted."""
+    case_process.conn.close()
+    case_process.process.join(timeout=10)
+    if case_process.process.exitcode is None:
+        case_process.process.kill()
+        case_process.process.join()
+    shutil.rmtree(case_process.kept, ignore_errors=True)
+
+
+def _keep_idle(case_process: _CaseProcess) -> None:
+    with _idle_lock:
+        _idle.append(case_process)
+        surplus = _idle[:-MAX_IDLE] if len(_idle) > MAX_IDLE else []
+        del _idle[:len(surplus)]
+    for extra in surplus:
+        _end(extra)
+
+
+def end_idle_case_processes() -> None:
+    """End every case process of this process that waits for another case (a sweep's runner, when it closes)."""
+    with _idle_lock:
+        idle = list(_idle)
+        _idle.clear()
+    for case_process in idle:
+        _end(case_process)
 
 
 def describe_exit(code: int | None) -> str:
@@ -243,7 +369,8 @@ def run_in_child(task: CaseTask, should_stop: Callable[[], bool] = lambda: False
     """
     if should_stop():
         return CaseOutcome(Status.PENDING, "not started: the sweep was interrupted")
-    process, receiver = _start(task)  # the first start of a process also starts its fork server (seconds)
+    case_process = _start(task)  # the first start of a process also starts its fork server (seconds)
+    process, receiver = case_process.process, case_process.conn
     started = time.perf_counter()  # the case's own time: --case-timeout counts from here (docs/sweeps.md)
 
     def wall_s() -> float:
@@ -252,12 +379,12 @@ def run_in_child(task: CaseTask, should_stop: Callable[[], bool] = lambda: False
     interrupted_at = None
     timed_out = False
     grace_s = INTERRUPT_GRACE_S
-    result = None
+    result, again = None, False
     try:
         while True:
             if wait([receiver], timeout=POLL_S):
                 try:
-                    result = receiver.recv()
+                    result, again = receiver.recv()
                 except (EOFError, OSError):
                     result = None
                 break
@@ -270,11 +397,10 @@ def run_in_child(task: CaseTask, should_stop: Callable[[], bool] = lambda: False
             if should_kill() or (interrupted_at is not None and time.monotonic() - interrupted_at > grace_s):
                 process.kill()
     finally:
-        receiver.close()
-        process.join(timeout=10)
-        if process.exitcode is None:
-            process.kill()
-            process.join()
+        if again and interrupted_at is None and result is not None:
+            _keep_idle(case_process)
+        else:
+            _end(case_process)
     wall = time.perf_counter() - started
     if timed_out and (result is None or result.status == Status.INTERRUPTED):  # not one that ended meanwhile
         how = f"finished its log: {result.message}" if result else f"was killed ({describe_exit(process.exitcode)})"

@@ -28,7 +28,7 @@ from typing import Any, Protocol
 from ..errors import CheckpointError, SweepError
 from ..outcome import CaseOutcome, Status
 from .cases import ValidatedCase
-from .child import CaseTask, run_in_child
+from .child import CaseTask, end_idle_case_processes, run_in_child
 from .progress import SweepProgress
 from .results import CaseResult, ResultStore, case_hash, write_table
 from .spec import SweepSpec
@@ -141,6 +141,7 @@ class LocalRunner(_Flags):
     def close(self) -> None:
         self._stop.set()
         self._pool.shutdown(wait=True, cancel_futures=True)
+        end_idle_case_processes()
 
 
 def _throttled(check: Callable[[], bool], every_s: float) -> Callable[[], bool]:

@@ -107,7 +107,10 @@ def stable(rows: list[dict[str, str]]) -> list[dict[str, str]]:
     return [{k: v for k, v in row.items() if k not in ("wall_time_s", "log")} for row in rows]
 
 
-def test_grid_sweep_runs_every_point_in_its_own_process(tmp_path, fmus):
+def test_grid_sweep_runs_every_point_reusing_case_processes_only_where_no_fmu_stays_in_them(tmp_path, fmus):
+    """The linear FMU is given by path: under ``"auto"`` it runs in a worker of its own, which leaves nothing in
+    the case process, so the two slots' processes run every case; hosted in the case process itself
+    (``isolation = "none"``), a foreign FMU gets a fresh process per case (orchestrator/sweep/child.py)."""
     path = scenario(tmp_path, fmus)
     done = run_cli("sweep", str(path), "--grid", "lin.a_per_s=-1,-2,0", "--grid", "lin.x0=1,2", "--workers", "2",
                    "-o", str(tmp_path / "out"), cwd=tmp_path)
@@ -124,6 +127,15 @@ def test_grid_sweep_runs_every_point_in_its_own_process(tmp_path, fmus):
         assert Path(row["log"]).stat().st_size > 0 and Path(row["log"]).parent == tmp_path / "out"
     assert len({r["hash"] for r in rows}) == 6
     pids = {json.loads((tmp_path / "out" / f"{r['case']}.json").read_text())["pid"] for r in rows}
+    assert len(pids) <= 2  # one process per worker slot, reused
+    inline = tmp_path / "inline.toml"
+    inline.write_text(path.read_text().replace('step = 0.01\n', 'step = 0.01\nisolation = "none"\n', 1))
+    done = run_cli("sweep", str(inline), "--grid", "lin.a_per_s=-1,-2,0", "--grid", "lin.x0=1,2", "--workers", "2",
+                   "-o", str(tmp_path / "inline"), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    again = read_table(tmp_path / "inline" / "results.csv")
+    assert [r["lin.y"] for r in again] == [r["lin.y"] for r in rows]
+    pids = {json.loads((tmp_path / "inline" / f"{r['case']}.json").read_text())["pid"] for r in again}
     assert len(pids) == 6  # one fresh process per case
 
 
