@@ -1,4 +1,4 @@
-"""Run the cases of a sweep: locally (one thread per worker slot, each case in a fresh process) or on Dask.
+"""Run the cases of a sweep in case processes (never in this one): locally (a thread per worker slot) or on Dask.
 
 The engine keeps the bookkeeping in one place for both runners: which cases are skipped (a finished record
 with the same hash exists), which run, retrying a case once when its worker process died, recording each
@@ -7,7 +7,8 @@ running cases are interrupted (their logs finished) and cases not started are le
 
 A runner starts tasks and reports their outcomes:
 
-* ``LocalRunner(workers)``: a thread per slot calls ``child.run_in_child`` (a forkserver child per case).
+* ``LocalRunner(workers)``: a thread per slot calls ``child.run_in_child`` (forkserver children, reused from case
+  to case where nothing of a case can stay in them).
 * ``DaskRunner(address)``: each case is a Dask task that itself calls ``child.run_in_child`` on the worker, so
   a Dask worker never loads an FMU; a distributed ``Event`` carries Ctrl-C to the running tasks.
 """
@@ -162,7 +163,7 @@ def _throttled(check: Callable[[], bool], every_s: float) -> Callable[[], bool]:
 
 
 def dask_task(task: CaseTask, stop_event: str, kill_event: str) -> CaseOutcome:
-    """A Dask task: run one case in a fresh process on this worker (never in the worker itself)."""
+    """A Dask task: run one case in a case process on this worker (never in the worker itself)."""
     from distributed import Event
 
     stop, kill = Event(stop_event), Event(kill_event)
