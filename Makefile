@@ -9,27 +9,30 @@ STAMP   = $(VENV)/.installed-stamp
 # pytest-xdist: one worker per core; tests/conftest.py keeps the tests that share a module fixture on one worker
 # (--dist loadgroup) and hands out the longest first (--no-loadscope-reorder keeps that order).
 XDIST = -n auto --dist loadgroup --no-loadscope-reorder
-# The tests' processes keep the bytecode of what they import (the project's modules, pytest's rewritten test
-# modules), as Python does by default, also where the caller's environment sets PYTHONDONTWRITEBYTECODE: the suite
-# starts some 300 interpreters, each of which would compile the orchestrator again (0.08 s of CPU each).
-TEST_ENV = PYTHONDONTWRITEBYTECODE=
+# Every command here keeps the bytecode of what it imports (the project's modules, its libraries, pytest's
+# rewritten test modules), as Python does by default, also where the caller's environment sets
+# PYTHONDONTWRITEBYTECODE: the suite starts some 300 interpreters, each of which would compile the orchestrator
+# again (0.08 s of CPU each), and the install leaves the compiling to the first import (below).
+WRITE_BYTECODE = PYTHONDONTWRITEBYTECODE=
 
 # The install: uv (from PyPI, by pip) installs the same versions as pip from the same index in well under half
-# pip's time (docs/benchmarks.md, "Test suite"), bytecode compiled as pip does; pip itself where uv cannot be had.
+# pip's time (docs/benchmarks.md, "Test suite"); pip itself where uv cannot be had. uv does not compile every
+# module of every library up front (27 s of CPU, 13 s on two cores, mostly modules nothing here imports): each is
+# compiled at its first import, and `make build` and `make demo` import what a run uses.
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	if $(BIN)/python -m pip install --quiet 'uv>=0.5' 2>/dev/null; then \
-		$(BIN)/uv pip install --quiet --python $(BIN)/python --compile-bytecode -e '.[dev]'; \
+		$(BIN)/uv pip install --quiet --python $(BIN)/python -e '.[dev]'; \
 	else \
 		$(BIN)/python -m pip install --quiet --upgrade pip && $(BIN)/python -m pip install --quiet -e '.[dev]'; \
 	fi
 	touch $(STAMP)
 
 build: $(STAMP)
-	$(BIN)/spacecosim build
+	$(WRITE_BYTECODE) $(BIN)/spacecosim build
 
 demo: build
-	$(BIN)/spacecosim demo
+	$(WRITE_BYTECODE) $(BIN)/spacecosim demo
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -38,17 +41,17 @@ lint: $(STAMP)
 # Every test, slow ones included (CI runs this: .ci/run); PYTEST_ARGS adds pytest options (-k, -x, ...).
 # NO_TESTS=ok makes pytest's exit status 5 (no test collected) a success, as CI wants it.
 test: build lint
-	$(TEST_ENV) $(BIN)/python -m pytest $(XDIST) --durations=25 $(PYTEST_ARGS); status=$$?; \
+	$(WRITE_BYTECODE) $(BIN)/python -m pytest $(XDIST) --durations=25 $(PYTEST_ARGS); status=$$?; \
 	if [ $$status -eq 5 ] && [ "$(NO_TESTS)" = ok ]; then echo "make test: no test was collected (pytest exit 5)"; \
 		status=0; fi; exit $$status
 
 # The edit-test loop: the physics and orchestrator tests not marked slow (under a minute on two cores).
 check: build
 	$(BIN)/ruff check .
-	$(TEST_ENV) $(BIN)/python -m pytest $(XDIST) -q -m "not slow" tests/physics tests/orchestrator tests/test_docs_stand_alone.py
+	$(WRITE_BYTECODE) $(BIN)/python -m pytest $(XDIST) -q -m "not slow" tests/physics tests/orchestrator tests/test_docs_stand_alone.py
 
 bench: build
-	for b in bench/bench_*.py; do $(BIN)/python $$b; done
+	for b in bench/bench_*.py; do $(WRITE_BYTECODE) $(BIN)/python $$b; done
 
 clean:
 	rm -rf build $(VENV)
