@@ -225,12 +225,15 @@ PAYLOAD_OFFSET_KM = 4.0  # docs/tether.md, "The tolerances the tests hold": EA p
 PRINT_HALF_UNIT = 0.00005  # the eccentricities are printed to 4 decimals: ±half a unit of the last
 # The altitude the targeter must hit, within: an eighth of the 4 km the model is held to (dh/de about 13 km per
 # 0.001, so 0.5 km is 0.00004 in e, against the test's allowance of about 0.00035). The scan is the bracket's two
-# ends (±20 %, hundreds of km off the goal), so that every root comes from Brent's method with its secant slope:
-# 36 runs instead of 40 at 0.01 km with a scan of 3
+# ends, so that every root comes from Brent's method with its secant slope. The bracket, ±5 % of the printed
+# eccentricity (±0.0005 at the smallest, 0.0101), holds every eccentricity the test accepts (its allowance is at
+# most 0.00038), so it never shuts out a root that would pass: 30 runs, against 36 with ±20 % and 40 at 0.01 km
+# with a scan of 3
 ALTITUDE_TOLERANCE_KM = 0.5
+BRACKET_FRACTION = 0.05
 
 
-@pytest.mark.slow  # 9 rows × 3–5 tether runs (36 runs of 0.3–1.6 s on 2 cores; more on a loaded machine)
+@pytest.mark.slow  # 9 rows × 3–4 tether runs (30 runs of 0.3–1.6 s on 2 cores; more on a loaded machine)
 def test_table1_ea_rows_recover_the_printed_eccentricity(tmp_path):
     """Given the row's tether length and reel-out true anomaly, the eccentricity that releases the payload at
     the row's altitude. The model reproduces the printed altitudes within 4 km at the printed eccentricities
@@ -247,9 +250,10 @@ def test_table1_ea_rows_recover_the_printed_eccentricity(tmp_path):
                      "tether.predeployment_true_anomaly_deg": float(row["predeployment_true_anomaly_deg"]),
                      "tether.release_orbits": float(row["release_orbits"]),
                      # the same Table 1 outputs to the last digit for steps of 1–60 s (scenarios/table1_case.toml),
-                     # and the FMU in the case's own process (a fresh one): cheaper runs, the same numbers
+                     # and the FMU in the case's own process (reused from run to run): cheaper runs, the same numbers
                      "simulation.step": 60.0, "simulation.isolation": "none"}
-        problems.append(make_problem(TABLE1_CASE, {"tether.start_eccentricity": (0.8 * e, 1.2 * e)},
+        bracket = ((1 - BRACKET_FRACTION) * e, (1 + BRACKET_FRACTION) * e)
+        problems.append(make_problem(TABLE1_CASE, {"tether.start_eccentricity": bracket},
                                      {"tether.payload_release_altitude_km": (float(row["payload_altitude_km"]),
                                                                               ALTITUDE_TOLERANCE_KM)},
                                      overrides=overrides, options=TargetOptions(scan_points=2), name=f"row{row['row']}",
