@@ -212,7 +212,7 @@ def test_a_dying_worker_is_reported_and_its_case_retried_once(tmp_path, fmus):
 def test_ctrl_c_keeps_what_is_done_and_resume_finishes(tmp_path, fmus):
     from mcap.reader import make_reader
 
-    path = scenario(tmp_path, fmus, name="slow", stop=600.0, every=100)  # 60k steps: about 1 s a case, isolated
+    path = scenario(tmp_path, fmus, name="slow", stop=300.0, every=100)  # 30k steps: about 0.5 s a case, isolated
     args = [sys.executable, "-m", "orchestrator", "sweep", str(path), "--grid", "lin.x0=1,2,3,4,5,6", "--workers", "2",
             "-o", str(tmp_path / "out")]
     sweep = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
