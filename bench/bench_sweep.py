@@ -118,8 +118,13 @@ def eve2010(count: int, repeat: int, workers: int = 2) -> None:
         later = [x for x in s["setup_s"][workers:] if x is not None]  # the first case of each worker slot aside
         in_case = [r - (x or 0.0) for r, x in zip(s["run_s"], s["setup_s"], strict=True)]
         if later:
+            # against the cases' own stepping in the sweep (the runs side by side on the workers, warm): what is
+            # left is the sweep's own cost (the fork server's start, set-ups, hand-overs)
+            own = sum(in_case) / workers
             print(f"  a round: cases' set-up median {statistics.median(later):.3f} s (after the first), "
-                  f"stepping in the sweep median {statistics.median(in_case):.3f} s")
+                  f"stepping in the sweep median {statistics.median(in_case):.3f} s, mean "
+                  f"{statistics.fmean(in_case):.3f} s; wall {s['wall_s']:.2f} s against its cases' stepping ÷ "
+                  f"{workers}, {own:.2f} s: {s['wall_s'] / own:.2f}×")
         else:
             print(f"  a round: cases' run median {statistics.median(s['run_s']):.3f} s (set-up not reported)")
 
