@@ -32,6 +32,11 @@ loudly when the pinned fmpy or Python versions stop providing what is used here.
    two days of tests and replays). ``drop_generated_modules`` deletes the module's files once it is imported,
    takes the folder off ``sys.path``, and leaves the empty folder to genpy's ``atexit`` call, or to
    ``end_process``.
+7. **foxglove's channel registry** (``foxglove.channel._channels_by_id``): every ``foxglove.Channel`` enters a
+   module-level dict that nothing ever empties, ``close()`` included, so each run's channels (and their
+   schemas) stayed in the process: about 2 channels and 30 KB a run, which a sweep's case process that runs
+   case after case, or a notebook, accumulates. A recorder closes its channels and takes them out of the
+   registry when it closes (``forget_foxglove_channels``).
 """
 
 from __future__ import annotations
@@ -194,3 +199,19 @@ def remove_generated_folders() -> None:
     while _GENERATED_FOLDERS:
         with contextlib.suppress(OSError):
             os.rmdir(_GENERATED_FOLDERS.pop())
+
+
+# ----------------------------------------------------------------------------------------------- 7. foxglove
+
+
+def forget_foxglove_channels(channels: list) -> None:
+    """Close ``channels`` (``foxglove.Channel``) and take them out of foxglove's registry (see 7. above). The
+    registry is that of the foxglove module the recorder imported (``sys.modules``: this module imports no
+    writer, so that the log reader, which uses it too, never does)."""
+    registry = getattr(sys.modules.get("foxglove.channel"), "_channels_by_id", {})
+    for channel in channels:
+        with contextlib.suppress(Exception):
+            channel.close()
+        with contextlib.suppress(Exception):
+            registry.pop(channel.id(), None)
+    channels.clear()

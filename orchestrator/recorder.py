@@ -45,6 +45,7 @@ from typing import Any
 import foxglove
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
+from . import internals
 from .errors import LogWriteError, RecordingError
 from .logfile import LogFile
 from .logformat import (
@@ -266,6 +267,7 @@ class McapRecorder:
                 raise self.failure or RecordingError(f"cannot finish the log {self.path}: {exc}") from None
         finally:
             self._file.close()
+            internals.forget_foxglove_channels(self._foxglove_channels)
         if known is None and self.failure is not None:
             raise self.failure
 

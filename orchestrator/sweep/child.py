@@ -57,6 +57,10 @@ INTERRUPT_GRACE_S = 30.0  # after an interrupt, how long a case may take to fini
 TIMEOUT_GRACE_S = 10.0  # after its --case-timeout, how long a case may take to finish its log before it is killed
 IDLE_EXIT_S = 30.0  # a case process waiting for another case that long without one ends
 MAX_IDLE = 64  # case processes of one process kept waiting for another case at most (the rest end)
+# Cases one process runs at most: each instantiation of a pythonfmu FMU leaves its slave class behind (pythonfmu
+# re-executes the FMU's module and keeps a reference to the class), about 0.1 MB a case; a fresh process every
+# 100 cases bounds that at about 10 MB, for 0.1 s of start per 100 cases (docs/sweeps.md)
+MAX_CASES_PER_PROCESS = 100
 
 _context = None
 
@@ -196,14 +200,15 @@ def case_process_main(conn: Connection, task: CaseTask, kept: str) -> None:
     signal.signal(signal.SIGINT, _interrupt_once)
     signal.signal(signal.SIGTERM, _interrupt_once)
     keep_extracted_fmus(Path(kept))
-    watched = False
+    watched, cases = False, 0
     try:
         while task is not None:
             if not watched and _hosts_fmus(task.scenario):
                 _kill_after_parent(parent, TIMEOUT_GRACE_S)
                 watched = True
             result = run_case(task)
-            again = result.status.ok and reusable(task.scenario)
+            cases += 1
+            again = result.status.ok and cases < MAX_CASES_PER_PROCESS and reusable(task.scenario)
             try:
                 conn.send((result, again))
             except OSError:  # the sweep has gone: nobody to tell
@@ -266,6 +271,7 @@ class _CaseProcess:
     conn: Connection
     fmus: tuple
     kept: str
+    idle_since: float = 0.0  # time.monotonic() when it last became idle
 
 
 _idle: list[_CaseProcess] = []  # case processes of this process waiting for another case
@@ -294,10 +300,13 @@ def _start(task: CaseTask) -> _CaseProcess:
             if found is None:
                 break
             _idle.remove(found)
+        if time.monotonic() - found.idle_since > IDLE_EXIT_S / 2:  # it may be ending (IDLE_EXIT_S): not sent
+            _end(found)
+            continue
         try:
             found.conn.send(task)
             return found
-        except OSError:  # it has ended meanwhile (IDLE_EXIT_S, its parent gone): another
+        except OSError:  # it has ended meanwhile (its parent gone): another
             _end(found)
     ctx = context(task.scenario)
     receiver, sender = ctx.Pipe(duplex=True)
@@ -327,6 +336,7 @@ def _end(case_process: _CaseProcess) -> None:
 
 
 def _keep_idle(case_process: _CaseProcess) -> None:
+    case_process.idle_since = time.monotonic()
     with _idle_lock:
         _idle.append(case_process)
         surplus = _idle[:-MAX_IDLE] if len(_idle) > MAX_IDLE else []

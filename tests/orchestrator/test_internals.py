@@ -158,3 +158,18 @@ def test_reading_a_log_leaves_no_generated_decoder_module_behind_however_the_pro
         count, generated_on_path = done.stdout.split()
         assert int(count) > 0 and generated_on_path == "[]", (ending, done.stdout)
         assert [p.name for p in folder.iterdir() if p.name.startswith("genpy_")] == [], ending
+
+
+def test_a_finished_log_leaves_none_of_its_channels_in_foxgloves_registry(tmp_path):
+    """foxglove keeps every Channel in a module-level dict that close() does not empty (internals.py, 7.); a
+    closed recorder takes its own out: a process that records run after run (a sweep's reused case process, a
+    notebook) does not accumulate them."""
+    import foxglove.channel
+
+    from orchestrator.recorder import McapRecorder
+
+    registry = foxglove.channel._channels_by_id
+    before = set(registry)
+    with McapRecorder(tmp_path / "a.mcap", 0):
+        assert len(set(registry) - before) == 1  # its /events channel, registered by foxglove
+    assert set(registry) == before
