@@ -308,6 +308,9 @@ def _start(task: CaseTask) -> _CaseProcess:
             return found
         except OSError:  # it has ended meanwhile (its parent gone): another
             _end(found)
+        except BaseException:  # the task cannot be sent (pickled): the caller reports it, the process ends
+            _end(found)
+            raise
     ctx = context(task.scenario)
     receiver, sender = ctx.Pipe(duplex=True)
     kept = tempfile.mkdtemp(prefix="spacecosim-case-")
@@ -368,13 +371,14 @@ def describe_exit(code: int | None) -> str:
 
 def run_in_child(task: CaseTask, should_stop: Callable[[], bool] = lambda: False,
                  should_kill: Callable[[], bool] = lambda: False) -> CaseOutcome:
-    """Run ``task`` in a fresh case process and wait for its result.
+    """Run ``task`` in a case process (an idle one that may run it, ``_start``; else a fresh one) and wait for
+    its result.
 
     ``should_stop`` is polled every ``POLL_S``: when it turns true, the case is interrupted (SIGINT: its run
     finishes its log and reports ``interrupted``); a case not started yet is not started (``pending``).
     ``should_kill`` (or the grace period passing) kills it. A case still running ``task.timeout_s`` after its
     start is interrupted the same way and reported ``timed out``. Returns the case's outcome, with
-    ``wall_time_s`` (process start to result) and, for a process that died, status ``died`` and its
+    ``wall_time_s`` (the case handed over to its result) and, for a process that died, status ``died`` and its
     ``exit_code``.
     """
     if should_stop():
