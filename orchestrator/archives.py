@@ -149,15 +149,22 @@ def _verified(path: str, identity: tuple[int, int, int, int]) -> tuple[str, ...]
     return tuple(problems)
 
 
+def file_identity(path: str | Path) -> tuple[int, int, int, int]:
+    """The file's device, inode, size and modification time [ns]: what changes when it is rebuilt or replaced
+    (``OSError`` when it cannot be read)."""
+    st = os.stat(path)
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+
 def verify(path: str | Path) -> None:
     """Check every member of the archive at ``path``, reading each (CRC-32, size, decompression);
     ``ArchiveError`` naming every problem. Cached by the file's device, inode, size and modification time."""
     path = Path(path)
     try:
-        st = os.stat(path)
+        identity = file_identity(path)
     except OSError as exc:
         raise ArchiveError(path, [f"cannot be read ({exc.strerror or exc})"]) from None
-    problems = _verified(str(path.resolve()), (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns))
+    problems = _verified(str(path.resolve()), identity)
     if problems:
         raise ArchiveError(path, list(problems))
 

@@ -40,7 +40,7 @@ from fmpy.fmi2 import (
 from fmpy.logging import addLoggerProxy
 
 from .. import internals
-from ..archives import ArchiveError
+from ..archives import ArchiveError, file_identity
 from ..archives import extract as extract_archive
 from ..errors import FmuError
 from ..model import FmuInstance, Value, Variable
@@ -373,8 +373,7 @@ class _KeptFolders:
         self.root, self.owner_pid, self.folders = root, owner_pid, {}
 
     def folder(self, instance: FmuInstance, call: str) -> Path:
-        stat = os.stat(instance.model.path)
-        key = (instance.name, stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns)
+        key = (instance.name, *file_identity(instance.model.path))
         found = self.folders.get(key)
         if found is None or not found.is_dir():
             found = self.folders[key] = unpack_fresh(instance, self.root, call)

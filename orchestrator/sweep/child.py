@@ -47,6 +47,7 @@ from multiprocessing.connection import Connection, wait
 from pathlib import Path
 
 from .. import internals
+from ..archives import file_identity
 from ..model import NS_PER_S, Scenario, effective_isolation
 from ..outcome import CaseOutcome, Status
 from ..processes import die_with_parent
@@ -284,10 +285,9 @@ def _fmu_files(scenario: Scenario) -> tuple:
     files = []
     for instance in scenario.fmus.values():
         try:
-            stat = os.stat(instance.model.path)
+            files.append((str(instance.model.path), *file_identity(instance.model.path)))
         except OSError:
             return (object(),)  # equal to nothing: such a case gets a process of its own
-        files.append((str(instance.model.path), stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns))
     return tuple(sorted(files))
 
 
