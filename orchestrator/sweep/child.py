@@ -59,8 +59,8 @@ TIMEOUT_GRACE_S = 10.0  # after its --case-timeout, how long a case may take to 
 IDLE_EXIT_S = 30.0  # a case process waiting for another case that long without one ends
 MAX_IDLE = 64  # case processes of one process kept waiting for another case at most (the rest end)
 # Cases one process runs at most: each instantiation of a pythonfmu FMU leaves its slave class behind (pythonfmu
-# re-executes the FMU's module and keeps a reference to the class), about 0.1 MB a case; a fresh process every
-# 100 cases bounds that at about 10 MB, for 0.1 s of start per 100 cases (docs/sweeps.md)
+# re-executes the FMU's module and keeps a reference to the class), about 0.12 MB a case; a fresh process every
+# 100 cases bounds that at about 12 MB, for one start (0.1–0.2 s) per 100 cases (docs/sweeps.md)
 MAX_CASES_PER_PROCESS = 100
 
 _context = None
