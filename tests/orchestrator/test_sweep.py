@@ -153,6 +153,10 @@ def test_csv_sweep_local_and_on_dask_give_the_same_table(tmp_path, fmus, dask_cl
     assert local_rows[2]["lin.b_per_s"] == ""  # an empty cell keeps the scenario's value
     assert stable(local_rows) == stable(dask_rows)
     assert all(Path(r["log"]).parent == tmp_path / "dask" for r in dask_rows)
+    # on Dask too a case process runs the next case (its FMU in a worker leaves nothing in it): at most one per
+    # worker thread of the cluster (2 × 1), 4 cases
+    pids = {json.loads((tmp_path / "dask" / f"{r['case']}.json").read_text())["pid"] for r in dask_rows}
+    assert len(pids) <= 2
 
 
 def test_failing_case_is_recorded_and_the_sweep_goes_on(tmp_path, fmus):
