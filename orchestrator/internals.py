@@ -10,7 +10,12 @@ loudly when the pinned fmpy or Python versions stop providing what is used here.
    process (forked from a forkserver) would otherwise re-import the parent's ``__main__`` (pytest, a bench
    script, the dask worker command: about 0.2 s a case) although no target lives there; and the ``daemon`` flag
    of the current process (``_config``), lifted while a case starts because a Dask worker is daemonic and
-   multiprocessing refuses children of daemonic processes (a case process is reaped by its own parent thread).
+   multiprocessing refuses children of daemonic processes (a case process is reaped by its own parent thread);
+   and multiprocessing's temporary folder (``_config["tempdir"]``), where its fork server listens on a Unix
+   socket: under a long ``TMPDIR`` (a CI runner's, a pytest ``tmp_path``) the socket's path passes the 107
+   bytes Linux allows and every case failed ("AF_UNIX path too long"); such a process gets a folder under
+   /tmp instead (``short_socket_folder``; Python 3.11's ``util.get_temp_dir`` does not, and that is the
+   folder it would make, with the same clean-up).
 3. **numba's compilation target and cache index** (``numba.core.registry.cpu_target``, ``FunctionCache``'s
    index): a sweep's fork server initializes the target once and loads every compiled function numba's
    on-disk cache holds for the functions of its preloaded modules (``initialize_numba``), so that the cases it
@@ -67,6 +72,32 @@ def _preparation_data_without_main(name: str) -> dict[str, Any]:
     data.pop("init_main_from_name", None)
     data.pop("init_main_from_path", None)
     return data
+
+
+_SUN_PATH_MAX = 107  # bytes of a Unix socket's path on Linux (sockaddr_un.sun_path, less its NUL)
+_LISTENER_NAME = len("/pymp-XXXXXXXX/listener-XXXXXXXX")  # what multiprocessing adds to the temporary folder
+
+
+def short_socket_folder() -> None:
+    """Before a fork server starts: when the system's temporary folder is too long a base for
+    multiprocessing's Unix sockets, give this process a multiprocessing folder under /tmp (see 2. above)."""
+    import multiprocessing.process
+    import multiprocessing.util
+    import shutil
+    import tempfile
+
+    config = multiprocessing.process.current_process()._config
+    if config.get("tempdir") or len(os.fsencode(tempfile.gettempdir())) + _LISTENER_NAME <= _SUN_PATH_MAX:
+        return
+    for base in ("/tmp", "/var/tmp", "/dev/shm"):
+        try:
+            folder = tempfile.mkdtemp(prefix="pymp-", dir=base)
+        except OSError:
+            continue
+        multiprocessing.util.Finalize(None, multiprocessing.util._remove_temp_dir, args=(shutil.rmtree, folder),
+                                      exitpriority=-100)
+        config["tempdir"] = folder
+        return
 
 
 @contextlib.contextmanager

@@ -84,6 +84,7 @@ def context(scenario: Scenario | None = None) -> multiprocessing.context.BaseCon
     it is first asked for: one fork server per process."""
     global _context
     if _context is None:
+        internals.short_socket_folder()  # its socket's path must fit, whatever TMPDIR is
         ctx = multiprocessing.get_context("forkserver")
         ctx.set_forkserver_preload(preload(scenario))
         _context = ctx
@@ -205,7 +206,7 @@ def case_process_main(conn: Connection, task: CaseTask, kept: str) -> None:
     try:
         while task is not None:
             if not watched and _hosts_fmus(task.scenario):
-                _kill_after_parent(parent, TIMEOUT_GRACE_S)
+                _kill_after_parent(parent, TIMEOUT_GRACE_S, kept)
                 watched = True
             result = run_case(task)
             cases += 1
@@ -247,14 +248,16 @@ def _hosts_fmus(scenario: Scenario) -> bool:
     return any(effective_isolation(i, scenario.simulation.isolation) == "none" for i in scenario.fmus.values())
 
 
-def _kill_after_parent(parent: int, grace_s: float) -> None:
+def _kill_after_parent(parent: int, grace_s: float, kept: str) -> None:
     """A daemon thread that kills this process ``grace_s`` after its parent ended (the SIGTERM that came
-    then asked the run to finish its log). Only for cases that host FMUs themselves: a second thread makes
-    the execution start its isolated FMUs' workers as fresh interpreters instead of forks."""
+    then asked the run to finish its log), removing the FMUs it extracted (``kept``: the parent that would
+    remove them has gone). Only for cases that host FMUs themselves: a second thread makes the execution start
+    its isolated FMUs' workers from the workers' fork server instead of forking them."""
     def watch() -> None:
         while os.getppid() == parent:
             time.sleep(POLL_S)
         time.sleep(grace_s)
+        shutil.rmtree(kept, ignore_errors=True)
         os.kill(os.getpid(), signal.SIGKILL)
 
     threading.Thread(target=watch, name="end-with-the-sweep", daemon=True).start()

@@ -15,6 +15,7 @@ import sys
 import textwrap
 import tomllib
 from importlib import metadata
+from pathlib import Path
 
 import pytest
 from helpers import REPO_ROOT, run_python
@@ -173,3 +174,28 @@ def test_a_finished_log_leaves_none_of_its_channels_in_foxgloves_registry(tmp_pa
     with McapRecorder(tmp_path / "a.mcap", 0):
         assert len(set(registry) - before) == 1  # its /events channel, registered by foxglove
     assert set(registry) == before
+
+
+@pytest.mark.parametrize("long", [False, True])
+def test_the_fork_servers_socket_folder_fits_a_unix_socket_path_whatever_tmpdir_is(long):
+    """multiprocessing's fork server listens on a socket in its temporary folder; under a TMPDIR of 100 bytes the
+    path passes Linux's 107 and every case of a sweep failed ("AF_UNIX path too long"). The folder then goes to
+    /tmp (internals.py, 2.); under a short TMPDIR it stays there, as multiprocessing makes it."""
+    import shutil
+    import tempfile
+
+    short = Path(tempfile.mkdtemp(prefix="sc-", dir="/tmp"))  # 13 bytes
+    tmpdir = short / ("t" * (100 - len(str(short)) - 1)) if long else short
+    tmpdir.mkdir(exist_ok=True)
+    code = ("import multiprocessing.forkserver as f, multiprocessing.util as u; from orchestrator import internals;"
+            "internals.short_socket_folder(); f.ensure_running(); print(u.get_temp_dir())")
+    try:
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO_ROOT,
+                              timeout=60, env={**os.environ, "TMPDIR": str(tmpdir)})
+    finally:
+        shutil.rmtree(short, ignore_errors=True)
+    assert done.returncode == 0, done.stderr  # the fork server started: its socket was bound
+    folder = done.stdout.strip()
+    assert len(str(tmpdir)) == (100 if long else len(str(short)))
+    assert os.path.dirname(folder) == ("/tmp" if long else str(tmpdir)), folder
+    assert not os.path.exists(folder)  # removed at the process's end, as multiprocessing's own

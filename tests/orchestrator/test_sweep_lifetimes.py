@@ -72,8 +72,10 @@ def start_sweep(tmp_path: Path, fmu: Path, isolation: str, tag: str, shell: bool
     if shell:  # a background job of a script: the shell starts it with SIGINT ignored, and prints its pid
         command = ["sh", "-c", '"$@" & echo $!; wait $!', "sh", *command]
     output = subprocess.PIPE if shell else subprocess.DEVNULL  # (the children of a killed sweep hold its pipes)
+    scratch = tmp_path / "tmp"  # the system's temporary folder of the sweep and all it starts
+    scratch.mkdir(exist_ok=True)
     return subprocess.Popen(command, cwd=REPO_ROOT, stdout=output, stderr=output, text=True,
-                            env={**os.environ, "SPACECOSIM_TEST_TAG": tag})
+                            env={**os.environ, "SPACECOSIM_TEST_TAG": tag, "TMPDIR": str(scratch)})
 
 
 def hanging(tag: str, isolation: str) -> bool:
@@ -103,6 +105,9 @@ def test_a_killed_sweep_leaves_no_process_behind(tmp_path, linear_fmu, isolation
     finally:
         for pid, _ in tagged(tag):  # what a failing test leaves: only this test's own processes
             os.kill(pid, signal.SIGKILL)
+    # nor the FMU's extracted files: removed by the case process as it ends (SIGTERM), or by its watchdog
+    # before it kills the process (multiprocessing's own pymp-* folder of the killed sweep process stays)
+    assert not [p.name for p in (tmp_path / "tmp").iterdir() if not p.name.startswith("pymp-")]
     if isolation == "process":
         events = [v["message"] for topic, _, v in read_log_messages(tmp_path / "out/grid-0001.mcap")
                   if topic == "/events"]
