@@ -240,7 +240,10 @@ def reusable(scenario: Scenario) -> bool:
     a worker leaves nothing in it."""
     from ..hosting import scenario_hosting
 
-    return all(h.in_worker or h.builtin is not None for h in scenario_hosting(scenario).values())
+    try:
+        return all(h.in_worker or h.builtin is not None for h in scenario_hosting(scenario).values())
+    except Exception:  # noqa: BLE001 - not knowing is "no": the process ends, the next case gets a fresh one
+        return False
 
 
 def _hosts_fmus(scenario: Scenario) -> bool:
