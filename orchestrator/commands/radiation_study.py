@@ -1,7 +1,7 @@
 """``spacecosim radiation-study``: total mission dose against SPE onset day, EVE 2010 vs EME 2006 (the note's study).
 
-Sweeps ``radiation.spe_onset_day`` over every mission day of each mission through the sweep engine (each case
-its own process, resume by hash), plus one GCR-only run per mission; prints the table, optionally as JSON, and
+Sweeps ``radiation.spe_onset_day`` over every mission day of each mission through the sweep engine (cases in
+case processes, resume by hash), plus one GCR-only run per mission; prints the table, optionally as JSON, and
 writes the plot and a per-onset CSV. See docs/radiation-study.md and ``orchestrator.studies.radiation``.
 """
 

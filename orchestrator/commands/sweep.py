@@ -35,8 +35,8 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     sweep = subparsers.add_parser("sweep", help="run many cases of a scenario (CSV, grid or random) in parallel",
-                                  description="Run the cases of a scenario, each in its own process; write one "
-                                              "MCAP log per case and a results table (CSV).")
+                                  description="Run the cases of a scenario in case processes (never this one); write "
+                                              "one MCAP log per case and a results table (CSV).")
     sweep.add_argument("scenario", type=Path, help="the base scenario (TOML)")
     sweep.add_argument("--cases", type=Path, default=None, metavar="FILE.csv",
                        help="one case per row, one column per <fmu>.<parameter> (optional 'case' id column)")

@@ -1,8 +1,8 @@
 """``spacecosim table1``: the 18 cases of Table 1 of the tether note, run through the sweep engine.
 
 The cases are data (``scenarios/table1.csv``: the paper's inputs and results per row and scheme), the base
-scenario is ``scenarios/table1_case.toml`` (the tether FMU alone, stopped at the cut). Every case runs in its
-own process like any sweep (``logs/table1/``: one MCAP and record per case, ``results.csv``), so a second run
+scenario is ``scenarios/table1_case.toml`` (the tether FMU alone, stopped at the cut). Every case runs in a
+case process like any sweep's (``logs/table1/``: one MCAP and record per case, ``results.csv``), so a second run
 with nothing changed reuses the results. Printed and written: per row, for each scheme, the paper's value, the
 simulated value and the difference for the payload altitude at release, the RLV perigee altitude and the
 maximum tension.
