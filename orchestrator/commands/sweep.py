@@ -22,7 +22,7 @@ if TYPE_CHECKING:  # the engine and the scenario loader are imported by the hand
 
 def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     """The options every sweep-based command shares: where and how to run, and resume."""
-    parser.add_argument("--workers", type=int, default=None, metavar="N",
+    parser.add_argument("--workers", type=_workers, default=None, metavar="N",
                         help=f"cases run at once on this machine (default: the number of cores, {os.cpu_count()})")
     parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                         help="run the cases on this Dask distributed cluster instead of locally")
@@ -60,6 +60,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             "their state)")
     add_engine_arguments(sweep)
     sweep.set_defaults(handler=sweep_command)
+
+
+def _workers(text: str) -> int:
+    """``--workers``: a whole number of processes, at least 1 (as the Python API's ``workers``)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive whole number of processes, got {text!r}")
+    return value
 
 
 def _seconds(text: str) -> float:

@@ -321,3 +321,40 @@ def test_forkserver_children_do_not_reimport_the_parents_main(tmp_path, fmus):
                           env={**os.environ}, timeout=60)
     assert done.returncode == 0, done.stderr
     assert float(done.stdout) < 0.5
+
+
+REQUIRED = {"sweep": ["s.toml"], "table1": [], "radiation-study": [], "sensitivity": ["s.toml"],
+            "target": ["s.toml", "--vary", "a.b=0:1", "--achieve", "a.c=1"]}  # each command's own arguments
+
+
+@pytest.mark.parametrize("command", sorted(REQUIRED))
+def test_any_workers_and_case_timeout_text_parses_to_a_positive_value_or_a_usage_error(command, capsys):
+    """The engine's options of every sweep-based command (``add_engine_arguments``): a text that is not a
+    positive whole number of processes (``--workers``) or a positive finite number of seconds
+    (``--case-timeout``) is argparse's usage error (exit 2, the option named), never another exception and
+    never a sweep run with it. Fixed seed, no example database (as tests/fuzz)."""
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    from orchestrator.cli import make_parser
+
+    parser = make_parser(command)
+    texts = st.one_of(st.integers(-5, 5).map(str), st.floats(allow_nan=True).map(repr), st.text(max_size=12))
+
+    @settings(max_examples=150, derandomize=True, database=None, deadline=None,
+              suppress_health_check=list(HealthCheck))
+    @given(workers=texts, timeout=texts)
+    def check(workers, timeout):
+        argv = [command, *REQUIRED[command], f"--workers={workers}", f"--case-timeout={timeout}"]
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:
+            assert exc.code == 2
+            err = capsys.readouterr().err
+            assert "argument --workers: must be a positive whole number of processes" in err or (
+                "argument --case-timeout: " in err), err
+            return
+        assert isinstance(args.workers, int) and args.workers >= 1
+        assert 0 < args.case_timeout < math.inf
+
+    check()
