@@ -122,9 +122,12 @@ def sweep(scenario: str | Path, grid: Mapping[str, Sequence[Value]] | None = Non
         problems.append(Problem(WHERE, "grid", "give grid or cases, not both (a grid over a table: one row a point)"))
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         problems.append(Problem(WHERE, "workers", f"a positive number of processes, got {workers!r:.40}"))
-    if scheduler is not None and not isinstance(scheduler, str):
-        problems.append(Problem(WHERE, "scheduler", f"a Dask scheduler address 'tcp://HOST:PORT', got "
-                                f"{type(scheduler).__name__}"))
+    if scheduler is not None:
+        from ..sweep.engine import scheduler_address_problem
+
+        wrong = scheduler_address_problem(scheduler)
+        if wrong is not None:
+            problems.append(Problem(WHERE, "scheduler", wrong))
     for name, value in (("output_dir", output_dir), ("results", results)):
         if value is not None and not isinstance(value, str | os.PathLike):
             problems.append(Problem(WHERE, name, f"a path, got {type(value).__name__}"))
@@ -158,9 +161,9 @@ def sweep(scenario: str | Path, grid: Mapping[str, Sequence[Value]] | None = Non
 
 def make_runner(workers: int | None = None, scheduler: str | None = None) -> Runner:
     """The Dask cluster at ``scheduler``, else ``workers`` local processes (default: the cores)."""
-    from ..sweep.engine import DaskRunner, LocalRunner
+    from ..sweep.engine import make_runner
 
-    return DaskRunner(scheduler) if scheduler else LocalRunner(workers)
+    return make_runner(workers, scheduler)
 
 
 def run_plan(plan: SweepPlan, *, workers: int | None = None, scheduler: str | None = None, force: bool = False,

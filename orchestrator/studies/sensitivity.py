@@ -41,7 +41,7 @@ from ..model import Scenario, Value
 from ..resolver import BuildingResolver, MappedResolver, Resolver
 from ..scenario import load_scenario
 from ..sweep.cases import Case, validate_cases
-from ..sweep.engine import DaskRunner, LocalRunner, Runner, SweepPlan, SweepReport, run_sweep
+from ..sweep.engine import Runner, SweepPlan, SweepReport, make_runner, run_sweep
 from ..sweep.results import CaseResult
 from ..sweep.spec import SweepSpec, all_outputs
 
@@ -434,7 +434,7 @@ def sensitivity(scenario_path: str | Path, *, members: int = DEFAULT_MEMBERS, re
     the Dask cluster at ``scheduler``; what ``spacecosim sensitivity`` computes."""
     plan = plan_sensitivity(scenario_path, members=members, relative=relative, seed=seed, vary=vary,
                             overrides=overrides, output_dir=output_dir, record=record)
-    runner = DaskRunner(scheduler) if scheduler else LocalRunner(workers)
+    runner = make_runner(workers, scheduler)
     return run_sensitivity(plan, runner, force=force, progress=progress)
 
 

@@ -170,15 +170,46 @@ def dask_task(task: CaseTask, stop_event: str, kill_event: str) -> CaseOutcome:
     return run_in_child(task, _throttled(stop.is_set, 1.0), _throttled(kill.is_set, 1.0))
 
 
+def scheduler_address_problem(address: object) -> str | None:
+    """What is wrong with ``address`` as a Dask scheduler's (``tcp://HOST:PORT``, or another of distributed's
+    protocols: ``tls://``, ``ws://``, …), parsed by distributed's own address parser; None when nothing is.
+    Checked before connecting: distributed takes ``HOST`` alone as an address and fails deep in its event loop
+    (a traceback, then 20 s to close the half-made client)."""
+    if not isinstance(address, str) or not address.strip():
+        return f"a Dask scheduler address 'tcp://HOST:PORT', got {address!r:.60}"
+    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.comm.registry import backends
+
+    try:
+        scheme, location = parse_address(address)
+        host, port = parse_host_port(location)
+    except ValueError as exc:
+        return f"{address!r:.80} is not a Dask scheduler address 'tcp://HOST:PORT' ({exc})"
+    if scheme not in backends:
+        return f"{address!r:.80}: unknown protocol {scheme!r} (distributed knows {', '.join(sorted(backends))})"
+    if not host or not 0 < port < 65536:
+        return f"{address!r:.80} is not a Dask scheduler address 'tcp://HOST:PORT' (a host and a port 1-65535)"
+    return None
+
+
+def make_runner(workers: int | None = None, scheduler: str | None = None) -> Runner:
+    """The Dask cluster at ``scheduler`` (any string given, also an empty one, is taken as an address), else
+    ``workers`` local processes (default: the cores)."""
+    return DaskRunner(scheduler) if scheduler is not None else LocalRunner(workers)
+
+
 class DaskRunner(_Flags):
     """Cases on a Dask ``distributed`` cluster (``tcp://HOST:PORT``); the scheduler does the queueing."""
 
     def __init__(self, address: str, connect_timeout_s: float = 10.0):
+        problem = scheduler_address_problem(address)
+        if problem is not None:
+            raise SweepError(f"--scheduler: {problem}")
         from distributed import Client, Event
 
         try:
             self.client = Client(address, timeout=connect_timeout_s, set_as_default=False)
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise SweepError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
         token = uuid.uuid4().hex[:12]
         self._stop_name, self._kill_name = f"spacecosim-stop-{token}", f"spacecosim-kill-{token}"

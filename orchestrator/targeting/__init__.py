@@ -94,7 +94,7 @@ def target_many(problems: Sequence[TargetProblem], *, output_dir: str | Path | N
     """Solve every problem (from ``make_problem``) at once: each in a solver thread, their runs batched together
     through one runner into ``output_dir/runs`` (shared: a point two problems need runs once). Each problem's
     evaluations go to ``evaluations_csv[i]`` (default ``output_dir/evaluations-<name>.csv``)."""
-    from ..sweep.engine import DaskRunner, LocalRunner
+    from ..sweep.engine import make_runner
     from .evaluate import ProblemEvaluator, RunService, record_solutions
     from .lockstep import Interrupted, Lockstep
     from .progress import TargetProgress
@@ -107,7 +107,7 @@ def target_many(problems: Sequence[TargetProblem], *, output_dir: str | Path | N
     tables = [Path(p) for p in evaluations_csv] if evaluations_csv is not None else [
         folder / f"evaluations-{p.name or i + 1}.csv" for i, p in enumerate(problems)]
     check_writable({"-o": folder / "runs", **{f"--evaluations {t}": t for t in tables}})
-    runner = DaskRunner(scheduler) if scheduler else LocalRunner(workers)
+    runner = make_runner(workers, scheduler)
     bar = TargetProgress(problems[0].name if len(problems) == 1 else f"{len(problems)} problems", enabled=progress)
     service = RunService(runner, folder, record=record, force=force, case_timeout_s=case_timeout_s, progress=bar)
     lockstep = Lockstep(service.run)

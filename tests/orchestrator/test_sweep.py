@@ -358,3 +358,24 @@ def test_any_workers_and_case_timeout_text_parses_to_a_positive_value_or_a_usage
         assert 0 < args.case_timeout < math.inf
 
     check()
+
+
+@pytest.mark.parametrize("address", ["notaurl", "127.0.0.1", "tcp://[::1", "", "  ", "foo://h:1", "tcp://h:0",
+                                     "tcp://:8786", "tcp://h:x", "tcp://h:65536"])
+def test_a_malformed_scheduler_address_is_one_clear_error_before_anything_connects(tmp_path, fmus, address, capsys):
+    """distributed takes a bare host as an address and failed deep in its event loop: a traceback, then 20 s
+    closing the half-made client; an empty --scheduler ran the sweep locally. Now each is one error naming
+    --scheduler, from the command and from the Python API, checked by distributed's own address parser."""
+    from orchestrator.api import sweep
+    from orchestrator.cli import main
+    from orchestrator.errors import SpacecosimError
+
+    path = scenario(tmp_path, fmus)
+    started = time.monotonic()
+    code = main(["sweep", str(path), "--grid", "lin.x0=1", "-o", str(tmp_path / "out"), "-q", "--scheduler", address])
+    err = capsys.readouterr().err
+    assert code != 0 and err.startswith("spacecosim sweep: error: --scheduler: ") and "Traceback" not in err, err
+    assert not list((tmp_path / "out").glob("*.json"))  # no case ran
+    with pytest.raises(SpacecosimError, match="scheduler"):
+        sweep(path, grid={"lin.x0": [1.0]}, output_dir=tmp_path / "api", scheduler=address, progress=False)
+    assert time.monotonic() - started < 10
