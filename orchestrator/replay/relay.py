@@ -83,7 +83,8 @@ class Relay:
         self._stop: Callable[[], None] | None = None
 
     def start(self) -> None:
-        """Listen; raises ``OSError`` when the address cannot be had (the port is taken, …)."""
+        """Listen; raises ``OSError`` when the address cannot be had (the port is taken, the host unknown, …),
+        ``OverflowError``/``ValueError`` for a port out of 0–65535."""
         self._thread = threading.Thread(target=self._run, name="foxglove-relay", daemon=True)
         self._thread.start()
         self._ready.wait()
@@ -97,7 +98,12 @@ class Relay:
             self._thread.join(timeout=10)
 
     def _run(self) -> None:
-        asyncio.run(self._main())
+        try:
+            asyncio.run(self._main())
+        except BaseException as exc:  # noqa: BLE001 - told to ``start``, which raises it in the caller's thread
+            self._error = self._error or exc
+        finally:
+            self._ready.set()  # ``start`` never waits for a thread that has ended
 
     async def _main(self) -> None:
         self._loop = asyncio.get_running_loop()
@@ -123,7 +129,7 @@ class Relay:
 
         try:
             server = await asyncio.start_server(connection, self.host, self.requested_port)
-        except OSError as exc:
+        except (OSError, OverflowError, ValueError) as exc:  # taken, unknown host, a port out of 0-65535
             self._error = exc
             self._ready.set()
             return

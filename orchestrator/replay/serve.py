@@ -180,6 +180,8 @@ def serve(log: RunLog, *, host: str = "127.0.0.1", port: int = 8765, speed: floa
           start_paused: bool = False, on_ready: Callable[[ServeInfo], None] | None = None) -> int:
     """Serve ``log`` until interrupted; returns the number of messages sent. ``port`` 0 picks a free port;
     ``on_ready`` is called once the server listens."""
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise SpacecosimError(f"--port must be a whole number from 0 to 65535 (0: a free one), got {port!r:.40}")
     try:
         import foxglove
         from foxglove.websocket import Capability, PlaybackCommand, ServerListener
@@ -226,9 +228,9 @@ def serve(log: RunLog, *, host: str = "127.0.0.1", port: int = 8765, speed: floa
     relay = Relay(host, port, server.port)
     try:
         relay.start()
-    except OSError as exc:  # e.g. the port is taken
+    except (OSError, OverflowError, ValueError) as exc:  # e.g. the port is taken, the host unknown
         server.stop()
-        raise SpacecosimError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+        raise SpacecosimError(f"cannot listen on {host}:{port}: {getattr(exc, 'strerror', None) or exc}") from None
     player.attach(server)
     try:
         if on_ready is not None:

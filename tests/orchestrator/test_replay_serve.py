@@ -163,6 +163,20 @@ def test_serve_refuses_a_file_that_is_not_a_log(tmp_path):
     assert done.returncode == 1 and "is empty (0 bytes)" in done.stderr and "Traceback" not in done.stderr
 
 
+@pytest.mark.parametrize(("options", "said"), [
+    (["--port", "99999"], "--port must be a whole number from 0 to 65535"),
+    (["--port", "-1"], "--port must be a whole number from 0 to 65535"),
+    (["--host", "nope.invalid", "--port", "0"], "cannot listen on nope.invalid:0: "),
+])
+def test_a_port_out_of_range_or_an_unknown_host_is_one_error_at_once(log, options, said):
+    """A port over 65535 ended the relay's thread with OverflowError (a traceback) and left the command waiting
+    for it until killed; an unknown host is an OSError of the relay's listen. Each is now one error, exit 1."""
+    started = time.monotonic()
+    done = run_cli("replay", "serve", str(log), *options, timeout_s=60)
+    assert done.returncode == 1 and said in done.stderr and "Traceback" not in done.stderr, done.stderr
+    assert time.monotonic() - started < 30
+
+
 LEGACY = "foxglove.websocket.v1"  # the protocol's first name (@foxglove/ws-protocol 0.8, Lichtblick)
 PLAYBACK_CONTROL = 0x03  # client → server binary opcode (foxglove-sdk's protocol): the request's layout below
 PLAYBACK_STATE = 0x05  # server → client: status u8, current time u64, speed f32, did seek u8, request id
