@@ -19,7 +19,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from .compose import COMMAND_LINE
-from .errors import Problem
+from .errors import Problem, UsageError
 from .logfile import writer_of
 
 
@@ -189,3 +189,11 @@ def sweep_output_problems(output_dir: Path, results_path: Path) -> list[Problem]
     if reason is not None and not (problems and Path(results_path).parent == Path(output_dir)):
         problems.append(Problem(COMMAND_LINE, "--results", reason))
     return problems
+
+
+def check_output_file(path: Path, option: str = "-o") -> None:
+    """Before anything is written: the file ``path`` of ``option`` can be written (``file_problem``); else a
+    ``UsageError`` naming the option (``export-fmu -o``, ``export-ssp -o``: a folder, a path under a file, …)."""
+    problem = file_problem(path)
+    if problem is not None:
+        raise UsageError([Problem(COMMAND_LINE, option, problem)], "output options")

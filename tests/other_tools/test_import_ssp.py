@@ -312,6 +312,26 @@ def test_a_file_that_is_not_a_package_or_an_unwritable_target_is_a_clear_error(t
     assert done.returncode == 1 and "cannot write" in done.stderr and "Traceback" not in done.stderr
 
 
+@pytest.mark.parametrize("command", ["export-ssp", "export-fmu"])
+@pytest.mark.parametrize("where", ["/", ".", "folder", "file/x.out"])
+def test_an_export_into_a_folder_or_under_a_file_is_one_error_before_anything_is_written(tmp_path, linear_fmu,
+                                                                                         command, where, capsys):
+    """``-o /`` was a traceback (``PosixPath('/') has an empty name``), ``-o FOLDER`` an error naming the
+    half-written ``.FOLDER.part``: now each is the option's problem (outputs.check_output_file), exit 2."""
+    from orchestrator.cli import main
+
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "file").write_text("")
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(f'[simulation]\nname = "s"\nstop = 0.1\nstep = 0.01\n[fmus.a]\nfmu = "{linear_fmu}"\n')
+    target = where if where in ("/", ".") else str(tmp_path / where)
+    code = main([command, str(scenario), "-o", target])
+    err = capsys.readouterr().err
+    assert code == 2 and f"spacecosim {command}: error: 1 problem in the output options:" in err, err
+    assert "-o: " in err and ("is a folder" in err or "is a file, not a folder" in err), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "folder", "s.toml"]  # nothing written
+
+
 # ------------------------------------------------------------------------------------ round trips
 
 ROUND_TRIPS = {  # shipped scenario -> overrides (shortened where the whole run adds nothing to the check)
