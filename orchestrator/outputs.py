@@ -15,7 +15,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from .compose import COMMAND_LINE
@@ -191,9 +191,13 @@ def sweep_output_problems(output_dir: Path, results_path: Path) -> list[Problem]
     return problems
 
 
-def check_output_file(path: Path, option: str = "-o") -> None:
-    """Before anything is written: the file ``path`` of ``option`` can be written (``file_problem``); else a
-    ``UsageError`` naming the option (``export-fmu -o``, ``export-ssp -o``: a folder, a path under a file, …)."""
-    problem = file_problem(path)
-    if problem is not None:
-        raise UsageError([Problem(COMMAND_LINE, option, problem)], "output options")
+def check_outputs(files: Mapping[str, Path] | None = None, folders: Mapping[str, Path] | None = None) -> None:
+    """Before anything is written: each file of ``files`` and each folder of ``folders`` (``{option: path}``)
+    can be written (``file_problem``, ``folder_problem``); else one ``UsageError`` listing every problem, each
+    under its option (``export-fmu -o``, ``import-ssp -o``/``--fmu-dir``, ``replay export -o``, …)."""
+    problems = [Problem(COMMAND_LINE, option, why) for option, path in (files or {}).items()
+                if (why := file_problem(path)) is not None]
+    problems += [Problem(COMMAND_LINE, option, why) for option, path in (folders or {}).items()
+                 if (why := folder_problem(path)) is not None]
+    if problems:
+        raise UsageError(problems, "output options")

@@ -25,11 +25,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..fmu_export import export_fmu
-    from ..outputs import check_output_file
+    from ..outputs import check_outputs
 
     scenario = load(args)
     target = args.output or Path(f"{scenario.simulation.name}.fmu")
-    check_output_file(target)
+    check_outputs({"-o": target})
     result = export_fmu(scenario, target)
     print(f"{result.path}: FMI {result.fmi_version}.0, {len(scenario.fmus)} embedded FMU(s), "
           f"{len(scenario.connections)} link(s), {len(result.outputs)} output(s), {len(result.inputs)} input(s), "

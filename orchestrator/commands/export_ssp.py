@@ -22,12 +22,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..outputs import check_output_file
+    from ..outputs import check_outputs
     from ..ssp import export_ssp
 
     scenario = load(args)
     target = args.output or Path(f"{scenario.simulation.name}.ssp")
-    check_output_file(target)
+    check_outputs({"-o": target})
     result = export_ssp(scenario, target)
     print(f"{result.path}: {len(scenario.fmus)} component(s), {len(set(result.resources.values()))} FMU "
           f"resource(s), {len(scenario.connections)} connection(s)")

@@ -33,12 +33,15 @@ def _name(package: Path) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..outputs import check_outputs
     from ..resolver import BuildingResolver
     from ..scenario import load_scenario
     from ..ssp_import import import_ssp, write_scenario
 
     target = args.output or Path(f"{_name(args.package)}.toml")
+    check_outputs({"-o": target})
     fmu_dir = args.fmu_dir or target.with_name(f"{target.stem}_fmus")
+    check_outputs(folders={"--fmu-dir": fmu_dir})
     imported = import_ssp(args.package, fmu_dir)
     write_scenario(imported, target)
     for note in imported.notes:

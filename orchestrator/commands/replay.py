@@ -109,9 +109,12 @@ def info_command(args: argparse.Namespace) -> int:
 
 
 def export_command(args: argparse.Namespace) -> int:
+    from ..outputs import check_outputs
     from ..replay.export import write_csv
     from ..replay.reader import open_log, select_signals
 
+    if args.output is not None:
+        check_outputs({"-o": args.output})
     with open_log(args.log) as log:
         signals = select_signals(log, args.signals)
         if args.output is None:
@@ -131,9 +134,12 @@ def export_command(args: argparse.Namespace) -> int:
 
 
 def plot_command(args: argparse.Namespace) -> int:
+    from ..outputs import check_outputs
     from ..replay.plot import plot
     from ..replay.reader import open_log, select_signals
 
+    if args.output is not None:
+        check_outputs({"-o": args.output})
     with open_log(args.log) as log:
         signals = select_signals(log, args.signals)
         output = args.output or args.log.with_suffix(".png")

@@ -174,6 +174,21 @@ def test_plot_writes_a_multi_panel_png(logs, tmp_path, capsys):
     assert code == 0 and (tmp_path / "u.png").stat().st_size > 10_000
 
 
+@pytest.mark.parametrize("command", ["export", "plot"])
+@pytest.mark.parametrize("where", ["/", "folder", "file/out"])
+def test_an_output_that_is_a_folder_or_lies_under_a_file_is_one_error_and_nothing_is_written(logs, tmp_path, capsys,
+                                                                                              command, where):
+    """``replay export -o FOLDER`` was a traceback (IsADirectoryError), ``replay plot -o /`` wrote ``/.png`` and
+    said it wrote ``/``: now each is the option's problem, exit 2 (outputs.check_outputs)."""
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "file").write_text("")
+    target = where if where == "/" else str(tmp_path / where)
+    code, _, err = _cli(capsys, "replay", command, str(logs["osc"]), *(["a.y"] if command == "plot" else []),
+                          "-o", target)
+    assert code == 2 and "1 problem in the output options:" in err and "-o: " in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "folder"] and not Path("/.png").exists()
+
+
 def test_time_axis_scales_with_the_span():
     from orchestrator.replay.plot import time_scale
 

@@ -306,10 +306,13 @@ def test_a_file_that_is_not_a_package_or_an_unwritable_target_is_a_clear_error(t
     done = run_cli("run", tmp_path / "x.ssp")
     assert done.returncode == 1 and "not a readable SSP package" in done.stderr and "Traceback" not in done.stderr
     (tmp_path / "file").write_text("")
+    # the scenario's file and the FMUs' folder are checked before anything is extracted (outputs.check_outputs)
     done = run_cli("import-ssp", oscillator_ssp(), "-o", tmp_path / "file" / "x.toml")
-    assert done.returncode == 1 and "cannot extract into" in done.stderr and "Traceback" not in done.stderr
-    done = run_cli("import-ssp", oscillator_ssp(), "-o", tmp_path / "file" / "x.toml", "--fmu-dir", tmp_path / "f")
-    assert done.returncode == 1 and "cannot write" in done.stderr and "Traceback" not in done.stderr
+    assert done.returncode == 2 and f"-o: {tmp_path / 'file'} is a file, not a folder" in done.stderr
+    assert "Traceback" not in done.stderr
+    done = run_cli("import-ssp", oscillator_ssp(), "-o", tmp_path / "x.toml", "--fmu-dir", tmp_path / "file" / "f")
+    assert done.returncode == 2 and "--fmu-dir: " in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "x.toml").exists()
 
 
 @pytest.mark.parametrize("command", ["export-ssp", "export-fmu"])
