@@ -60,11 +60,14 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 
 def radiation_study_command(args: argparse.Namespace) -> int:
+    from ..outputs import check_outputs
     from ..resolver import BuildingResolver
     from ..studies import radiation as study
     from ..sweep.cases import sweep_error
 
     started = time.perf_counter()
+    # written at the end: refused now, before any case runs, when they cannot be
+    check_outputs({option: path for option, path in (("--plot", args.plot), ("--csv", args.csv)) if path is not None})
     missions = study.parse_missions(args.missions)
     output_dir = (args.output_dir or Path.cwd() / "logs" / "radiation-study").resolve()
     resolve = BuildingResolver()  # each FMU built (if stale) once for every mission and case

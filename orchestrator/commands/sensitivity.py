@@ -144,19 +144,17 @@ def parse_overrides(texts: Sequence[str], problems: list[Problem]) -> dict[str, 
 
 
 def check_output_file(path: Path | None, option: str, problems: list[Problem]) -> None:
-    """A file the command writes at the end: refused now if it names a folder (nothing would be written)."""
+    """A file the command writes at the end: refused now if it cannot be written (a folder, under a file, …:
+    ``outputs.file_problem``), as nothing would be written then."""
     from ..compose import COMMAND_LINE
     from ..errors import Problem
+    from ..outputs import file_problem
 
     if path is None or str(path) == STDOUT:
         return
-    try:
-        folder = path.is_dir()
-    except (OSError, ValueError) as exc:
-        problems.append(Problem(COMMAND_LINE, option, f"cannot be used as a file name: {exc}"))
-        return
-    if folder:
-        problems.append(Problem(COMMAND_LINE, option, f"{path} is a folder; give a file name"))
+    why = file_problem(path)
+    if why is not None:
+        problems.append(Problem(COMMAND_LINE, option, why))
 
 
 def write_json(path: Path, data: object) -> None:

@@ -177,9 +177,12 @@ def format_table(lines: Sequence[Mapping[str, object]], schemes: Sequence[str]) 
 
 
 def table1_command(args: argparse.Namespace) -> int:
+    from ..outputs import check_outputs
     from ..resolver import BuildingResolver
     from ..sweep.plan import make_plan
 
+    if args.csv is not None:  # written at the end: refused now, before any case runs, when it cannot be
+        check_outputs({"--csv": args.csv})
     schemes = SCHEMES if args.scheme == "both" else (args.scheme,)
     rows = read_rows(args.data, schemes)
     output_dir = args.output_dir or Path.cwd() / "logs" / "table1"

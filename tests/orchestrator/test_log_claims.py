@@ -149,3 +149,19 @@ def test_links_that_lead_nowhere_nul_names_fifos_and_devices_are_problems(oscill
             McapRecorder(log, 0, overwrite=True).close()  # the check when the file is opened
     assert main(["run", str(path), "--no-record", "--summary-json", "/dev/null", *INLINE]) == 0
     assert os.path.exists("/dev/null") and not os.path.isfile("/dev/null")  # still the device
+
+
+@pytest.mark.parametrize("argv", [["table1", "--csv", "{folder}"], ["table1", "--csv", "{file}/x.csv"],
+                                  ["radiation-study", "--plot", "{folder}"], ["radiation-study", "--csv", "{file}/x"],
+                                  ["sensitivity", "{scenario}", "-n", "2", "--json", "{file}/x.json"]])
+def test_a_study_refuses_an_unwritable_result_file_before_any_case_runs(tmp_path, oscillator, capsys, argv):
+    """The studies write their tables and plots at the end: ``table1 --csv FOLDER`` ran the whole table, then
+    ended in a traceback (IsADirectoryError). Each such file is now checked first (outputs.check_outputs), and
+    the command's output folder stays empty."""
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "file").write_text("")
+    args = [a.format(folder=tmp_path / "folder", file=tmp_path / "file", scenario=oscillator) for a in argv]
+    code = main([*args, "-o", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and f"- (command line): {args[-2]}: " in err, err
+    assert "Traceback" not in err and not (tmp_path / "out").exists()
