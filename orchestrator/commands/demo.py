@@ -19,14 +19,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..execution import run_scenario
+    from ..outputs import check_outputs
     from ..resolver import BuildingResolver
     from ..scenario import load_scenario
 
+    output_dir = args.output_dir or REPO_ROOT / "logs"
+    check_outputs(folders={"--output-dir": output_dir})
     scenario = load_scenario(DEMO_SCENARIO, resolve=BuildingResolver())
     print(f"spacecosim demo: {scenario.simulation.description}")
     print(f"  scenario: {DEMO_SCENARIO.relative_to(REPO_ROOT)} "
           f"({', '.join(f'{n} ({i.model.model_name})' for n, i in scenario.fmus.items())})")
-    summary = run_scenario(scenario, args.output_dir or REPO_ROOT / "logs", progress=True)
+    summary = run_scenario(scenario, output_dir, progress=True)
     print_summary(summary, scenario)
     print("  next: spacecosim replay info " + str(summary.log_path))
     return 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import sys
@@ -162,8 +163,8 @@ def drive_command(args: argparse.Namespace) -> int:
             raise SpacecosimError(f"--set {key}: replay drive changes parameters of --fmu {args.fmu} only")
     atol = DEFAULT_ATOL if args.tolerance is None else args.tolerance
     rtol = DEFAULT_RTOL if args.rtol is None else args.rtol
-    if atol < 0 or rtol < 0:
-        raise SpacecosimError("tolerances must be ≥ 0")
+    if not (0 <= atol < math.inf and 0 <= rtol < math.inf):  # (nan too)
+        raise SpacecosimError(f"--tolerance and --rtol must be finite numbers ≥ 0, got {atol!r} and {rtol!r}")
     with open_log(args.log) as log:
         result = drive(log, args.fmu, fmu_path=args.fmu_path, overrides=overrides, atol=atol, rtol=rtol)
         if args.json:

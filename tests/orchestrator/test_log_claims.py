@@ -165,3 +165,11 @@ def test_a_study_refuses_an_unwritable_result_file_before_any_case_runs(tmp_path
     err = capsys.readouterr().err
     assert code == 2 and f"- (command line): {args[-2]}: " in err, err
     assert "Traceback" not in err and not (tmp_path / "out").exists()
+
+
+def test_the_demo_refuses_an_output_folder_that_is_a_file_before_it_runs(tmp_path, capsys):
+    """``spacecosim demo -o FILE`` ran nothing and ended in a traceback (FileExistsError from mkdir)."""
+    (tmp_path / "file").write_text("")
+    code = main(["demo", "-o", str(tmp_path / "file")])
+    err = capsys.readouterr().err
+    assert code == 2 and f"--output-dir: {tmp_path / 'file'} is a file, not a folder" in err, err

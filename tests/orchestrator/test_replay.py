@@ -328,3 +328,11 @@ def test_drive_with_another_fmu_file_and_bad_requests(logs, tmp_path):
     done = run_cli("replay", "drive", str(logs["osc"]), "--fmu", "a", "--set", "nonsense=1")
     assert done.returncode == 1 and "has no variable 'nonsense'" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+@pytest.mark.parametrize("tolerance", [["--rtol", "nan"], ["--tolerance", "nan"], ["--tolerance", "inf"],
+                                       ["--rtol", "-1"]])
+def test_drive_refuses_a_tolerance_that_is_not_a_finite_number_at_least_zero(logs, capsys, tolerance):
+    """``--rtol nan`` was taken: every output then "deviated" (|Δ| ≤ nan is never true), exit 3."""
+    code, _, err = _cli(capsys, "replay", "drive", str(logs["osc"]), "--fmu", "a", *tolerance)
+    assert code == 1 and "--tolerance and --rtol must be finite numbers ≥ 0" in err, err
