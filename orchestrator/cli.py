@@ -112,9 +112,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def printable_output() -> None:
+    """Standard output never fails on a character it cannot encode: a path given as bytes the file system
+    encoding cannot decode (Python holds them as lone surrogates) is printed as backslash escapes, as standard
+    error already does, instead of ending the command in UnicodeEncodeError (a UTF-8 locale's strict output)."""
+    stream = sys.stdout
+    if getattr(stream, "errors", None) == "strict" and hasattr(stream, "reconfigure"):
+        stream.reconfigure(errors="backslashreplace")
+
+
 def entry() -> None:
     """The console script: ``main``, then the end of the process (``internals.end_process``: ``os._exit`` once
     the output is flushed when an FMU was loaded; the MCAP log and every FMU were already closed by then)."""
+    printable_output()
     code = main()
     from .internals import end_process
 

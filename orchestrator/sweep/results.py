@@ -211,7 +211,8 @@ def write_table(path: Path, results: Sequence[CaseResult], outputs: Sequence[str
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     staged = path.with_name(path.name + ".tmp")
-    with open(staged, "w", newline="") as handle:
+    # surrogateescape: a log path the file system gave as undecodable bytes is written back as those bytes
+    with open(staged, "w", newline="", encoding="utf-8", errors="surrogateescape") as handle:
         writer = csv.DictWriter(handle, fieldnames=table_columns(results, outputs, checkpoints))
         writer.writeheader()
         writer.writerows(table_rows(results, outputs, checkpoints))

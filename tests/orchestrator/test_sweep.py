@@ -379,3 +379,19 @@ def test_a_malformed_scheduler_address_is_one_clear_error_before_anything_connec
     with pytest.raises(SpacecosimError, match="scheduler"):
         sweep(path, grid={"lin.x0": [1.0]}, output_dir=tmp_path / "api", scheduler=address, progress=False)
     assert time.monotonic() - started < 10
+
+
+def test_an_output_folder_whose_name_is_not_utf8_is_written_and_printed(tmp_path, fmus):
+    """A folder named by bytes that are not UTF-8 (Python holds them as lone surrogates): the results table
+    ended the sweep in UnicodeEncodeError, and so would printing its path on a strict UTF-8 output. The table
+    is written with the name's own bytes, and the path is printed with backslash escapes."""
+    path = scenario(tmp_path, fmus)
+    folder = os.fsencode(tmp_path) + b"/out-\xff"
+    done = subprocess.run([sys.executable, "-m", "orchestrator", "sweep", str(path), "--grid", "lin.x0=1,2", "-o",
+                           folder, "-q"], capture_output=True, cwd=REPO_ROOT, timeout=120,
+                          env={**os.environ, "PYTHONIOENCODING": "utf-8:strict"})
+    assert done.returncode == 0 and b"Traceback" not in done.stderr, done.stderr.decode(errors="replace")
+    assert b"results: " + os.fsencode(tmp_path) + b"/out-\\udcff/results.csv" in done.stdout, done.stdout
+    with open(folder + b"/results.csv", "rb") as handle:
+        table = handle.read()
+    assert folder + b"/grid-0001.mcap" in table  # the log's path, byte for byte
