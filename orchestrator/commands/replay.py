@@ -143,6 +143,13 @@ def plot_command(args: argparse.Namespace) -> int:
         check_outputs({"-o": args.output})
     with open_log(args.log) as log:
         signals = select_signals(log, args.signals)
+        # a String signal has no curve: one a glob matched is left out (said), one named by itself is an error
+        named = set(args.signals)
+        text = [s for s in signals if s.type == "string" and s.key not in named]
+        if text and len(text) < len(signals):
+            signals = [s for s in signals if s not in text]
+            print(f"spacecosim replay plot: note: left out {len(text)} String signal(s) the patterns matched "
+                  f"({', '.join(s.key for s in text)}): they have no curve (replay export shows them)", file=sys.stderr)
         output = args.output or args.log.with_suffix(".png")
         plot(log, signals, output, by_unit=args.by_unit, title=args.title)
         print(f"{output}: {len(signals)} signal(s)")

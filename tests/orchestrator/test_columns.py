@@ -197,6 +197,22 @@ def test_a_channel_with_strings_and_its_numbers_read_alike(tmp_path):
         assert bulk.values[text] == ["ab", None, ""] and bulk.filled == [2, 2, 2, 2]
 
 
+def test_plotting_a_glob_leaves_out_the_string_signals_it_matches_and_a_named_one_is_refused(tmp_path, capsys):
+    """``replay plot LOG '*'`` of the demo's log ended in an error because the glob took in the TPS FMU's String
+    outputs; they are left out now, with a note, and a String signal named by itself is still refused."""
+    from orchestrator.cli import main
+
+    path = tmp_path / "strings.mcap"
+    write_log(path, [["Real", "String", "Boolean"]], [(0, 0, [1.5, "ab", True]), (0, 1_000_000, [2.5, "c", False])],
+              256 * 1024, "zstd")
+    assert main(["replay", "plot", str(path), "f0.*", "-o", str(tmp_path / "all.png")]) == 0
+    captured = capsys.readouterr()
+    assert "2 signal(s)" in captured.out and "left out 1 String signal(s) the patterns matched (f0.v1)" in captured.err
+    assert (tmp_path / "all.png").stat().st_size > 0
+    assert main(["replay", "plot", str(path), "f0.v1", "-o", str(tmp_path / "text.png")]) == 1
+    assert "f0.v1 is a String signal: it cannot be plotted" in capsys.readouterr().err
+
+
 def test_a_channel_without_messages_is_all_gaps(tmp_path):
     path = tmp_path / "silent.mcap"
     _foreign_length_log(path, [struct.pack("<dd", 0.0, 1.0), struct.pack("<dd", 0.001, 2.0)], silent="b")
