@@ -100,4 +100,6 @@ def test_units_as_si_base_units(unit, expected):
 def test_unwritable_target_is_a_clear_error(tmp_path):
     (tmp_path / "file").write_text("")
     done = run_cli("export-ssp", EVE, "-o", tmp_path / "file" / "x.ssp")
-    assert done.returncode == 1 and "error: cannot write" in done.stderr and "Traceback" not in done.stderr
+    # checked before anything is written (outputs.check_outputs): the option's problem, exit 2
+    assert done.returncode == 2 and f"-o: {tmp_path / 'file'} is a file, not a folder" in done.stderr
+    assert "Traceback" not in done.stderr
