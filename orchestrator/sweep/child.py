@@ -48,7 +48,7 @@ from pathlib import Path
 
 from .. import internals
 from ..archives import file_identity
-from ..model import NS_PER_S, Scenario, effective_isolation
+from ..model import NS_PER_S, Scenario
 from ..outcome import CaseOutcome, Status
 from ..processes import die_with_parent
 from .preload import preload
@@ -205,12 +205,13 @@ def case_process_main(conn: Connection, task: CaseTask, kept: str) -> None:
     watched, cases = False, 0
     try:
         while task is not None:
-            if not watched and _hosts_fmus(task.scenario):
+            hosting = hosting_of(task.scenario)
+            if not watched and _hosts_fmus(hosting):
                 _kill_after_parent(parent, TIMEOUT_GRACE_S, kept)
                 watched = True
             result = run_case(task)
             cases += 1
-            again = result.status.ok and cases < MAX_CASES_PER_PROCESS and reusable(task.scenario)
+            again = result.status.ok and cases < MAX_CASES_PER_PROCESS and reusable(hosting)
             try:
                 conn.send((result, again))
             except OSError:  # the sweep has gone: nobody to tell
@@ -233,22 +234,29 @@ def _next_task(conn: Connection) -> CaseTask | None:
         return None
 
 
-def reusable(scenario: Scenario) -> bool:
-    """True when a process that ran a case of ``scenario`` may run another: every FMU it hosted itself is one
-    of the project's built-in FMUs, which are re-entrant (orchestrator/hosting.py; docs/architecture.md,
-    "FMUs"). A foreign FMU hosted in the case's process may leave modules, state or a library behind; an FMU in
-    a worker leaves nothing in it."""
+def hosting_of(scenario: Scenario) -> dict | None:
+    """Where the case's FMUs run (orchestrator/hosting.py: ``Hosting`` by FMU name), or None when that cannot be
+    worked out (the process is then watched and not reused: the safe side of both)."""
     from ..hosting import scenario_hosting
 
     try:
-        return all(h.in_worker or h.builtin is not None for h in scenario_hosting(scenario).values())
-    except Exception:  # noqa: BLE001 - not knowing is "no": the process ends, the next case gets a fresh one
-        return False
+        return scenario_hosting(scenario)
+    except Exception:  # noqa: BLE001 - not knowing is never an exception in the case process
+        return None
 
 
-def _hosts_fmus(scenario: Scenario) -> bool:
-    """True when some FMU of the scenario runs in the case's own process (``isolation = "none"``)."""
-    return any(effective_isolation(i, scenario.simulation.isolation) == "none" for i in scenario.fmus.values())
+def reusable(hosting: dict | None) -> bool:
+    """True when a process that ran a case hosted so (``hosting_of``) may run another: every FMU it hosted itself
+    is one of the project's built-in FMUs, which are re-entrant (orchestrator/hosting.py; docs/architecture.md,
+    "FMUs"). A foreign FMU hosted in the case's process may leave modules, state or a library behind; an FMU in
+    a worker leaves nothing in it."""
+    return hosting is not None and all(h.in_worker or h.builtin is not None for h in hosting.values())
+
+
+def _hosts_fmus(hosting: dict | None) -> bool:
+    """True when some FMU of the case runs in the case's own process: ``isolation = "none"``, or a built-in FMU
+    under the default ``"auto"`` (or when the hosting is not known)."""
+    return hosting is None or any(not h.in_worker for h in hosting.values())
 
 
 def _kill_after_parent(parent: int, grace_s: float, kept: str) -> None:

@@ -117,3 +117,23 @@ def _gone(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] in ("Z", "X")
     except OSError:
         return True
+
+
+def test_which_case_processes_are_watched_and_reused_follows_the_hosting_plan(built_fmu, linear_fmu, tmp_path):
+    """One hosting plan (orchestrator/hosting.py) decides both: the built-in FMUs under the default "auto" run
+    in the case's own process, so it is watched (killed after the sweep ends: a hang there never sees SIGTERM)
+    and reused; a path-given FMU runs in a worker (neither), and in the process (``isolation = "none"``) it is
+    watched and not reused. (The watch once asked for ``isolation = "none"`` literally and missed "auto".)"""
+    from orchestrator.sweep.child import _hosts_fmus, hosting_of, reusable
+
+    for name in ("helio", "radiation"):
+        built_fmu(name)
+    builtin = hosting_of(load_scenario(REPO_ROOT / "scenarios" / "eve2010.toml"))
+    assert (_hosts_fmus(builtin), reusable(builtin)) == (True, True)
+    path = tmp_path / "lin.toml"
+    path.write_text(f'[simulation]\nname = "lin"\nstop = 0.05\nstep = 0.01\n[fmus.lin]\nfmu = "{linear_fmu}"\n')
+    in_worker = hosting_of(load_scenario(path))
+    assert (_hosts_fmus(in_worker), reusable(in_worker)) == (False, True)
+    inline = hosting_of(load_scenario(path, {"simulation.isolation": "none"}))
+    assert (_hosts_fmus(inline), reusable(inline)) == (True, False)
+    assert (_hosts_fmus(None), reusable(None)) == (True, False)  # not known: watched, not reused
