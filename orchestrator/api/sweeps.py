@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
     from ..sweep.cases import Case
-    from ..sweep.engine import Runner, SweepPlan, SweepReport
+    from ..sweep.engine import SweepPlan, SweepReport
 
 WHERE = "sweep()"
 
@@ -159,20 +159,13 @@ def sweep(scenario: str | Path, grid: Mapping[str, Sequence[Value]] | None = Non
     return results_frame(report, plan.spec.outputs, units, plan.output_dir)
 
 
-def make_runner(workers: int | None = None, scheduler: str | None = None) -> Runner:
-    """The Dask cluster at ``scheduler``, else ``workers`` local processes (default: the cores)."""
-    from ..sweep.engine import make_runner
-
-    return make_runner(workers, scheduler)
-
-
 def run_plan(plan: SweepPlan, *, workers: int | None = None, scheduler: str | None = None, force: bool = False,
              progress: bool = True, case_timeout_s: float | None = None,
              checkpoint_every_ns: int | None = None) -> SweepReport:
     """Run the cases of ``plan`` on ``make_runner(workers, scheduler)``: the one path of ``sweep()`` and of
     ``spacecosim sweep`` (orchestrator/commands/sweep.py ``execute``) from a plan to its report
     (``sweep.engine.run_sweep``: cached by case hash, results table written)."""
-    from ..sweep.engine import run_sweep
+    from ..sweep.engine import make_runner, run_sweep
 
     return run_sweep(plan, make_runner(workers, scheduler), force=force, progress=progress,
                      case_timeout_s=case_timeout_s, checkpoint_every_ns=checkpoint_every_ns)

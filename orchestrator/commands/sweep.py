@@ -85,7 +85,7 @@ def _terminate_as_interrupt(signum, frame):  # noqa: ARG001 (signal handler sign
 
 
 def make_runner(args: argparse.Namespace) -> Runner:
-    from ..api.sweeps import make_runner
+    from ..sweep.engine import make_runner
 
     return make_runner(args.workers, args.scheduler)
 
