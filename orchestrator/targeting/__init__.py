@@ -10,13 +10,10 @@ See docs/targeting.md. Nothing heavy is imported until a targeting runs (scipy a
 from __future__ import annotations
 
 import contextlib
-import os
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from ..compose import COMMAND_LINE
-from ..errors import Problem, UsageError
 from ..model import Value
 from ..resolver import BuildingResolver, Resolver
 from .result import TargetResult, TargetStatus, write_evaluations
@@ -28,31 +25,11 @@ __all__ = ["Achieve", "TargetOptions", "TargetProblem", "TargetResult", "TargetS
 
 def check_writable(paths: Mapping[str, Path]) -> None:
     """Before anything runs, and creating nothing: the folder of ``-o`` and each file (``{option: path}``) can be
-    written (the nearest existing folder above is writable, a file is no folder, a folder no file); one
-    ``UsageError`` lists those that cannot."""
-    problems = []
-    for option, path in paths.items():
-        why = _unwritable(Path(path), folder=option == "-o")
-        if why:
-            problems.append(Problem(COMMAND_LINE, option, f"cannot write {path}: {why}"))
-    if problems:
-        raise UsageError(problems, "output options")
+    written; one ``UsageError`` lists those that cannot (``outputs.check_outputs``, as every command's)."""
+    from ..outputs import check_outputs
 
-
-def _unwritable(path: Path, folder: bool) -> str:
-    try:
-        if path.exists() and path.is_dir() != folder:
-            return "it is a folder" if not folder else "it is a file"
-        above = path.parent
-        while not above.exists() and above != above.parent:
-            above = above.parent
-        if not above.is_dir():
-            return f"{above} is not a folder"
-        if not os.access(above, os.W_OK | os.X_OK):
-            return f"{above} is not writable"
-    except (OSError, ValueError) as exc:  # a name too long, a NUL byte
-        return str(exc)
-    return ""
+    check_outputs(files={option: path for option, path in paths.items() if option != "-o"},
+                  folders={option: path for option, path in paths.items() if option == "-o"})
 
 
 def default_output_dir(problem: TargetProblem) -> Path:
